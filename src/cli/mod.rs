@@ -1,0 +1,33 @@
+//! The command-line shells over the library: one module per subcommand.
+//! Each has an `Args` struct (clap) and a `run` function returning `anyhow::Result`.
+
+pub mod bench;
+pub mod blocks;
+pub mod convert;
+pub mod info;
+
+use crate::cloud::{Input, Sensor};
+use std::path::PathBuf;
+
+/// Input files with an optional sensor each: `--sensor` applies to all files, or
+/// a file can be written `uav:PATH` / `mbes:PATH` / `other:PATH`.
+pub fn parse_inputs(files: &[PathBuf], sensor: Option<Sensor>) -> Vec<Input> {
+    files
+        .iter()
+        .map(|f| {
+            let s = f.to_string_lossy();
+            if let Some((prefix, rest)) = s.split_once(':')
+                && let Some(tagged) = Sensor::parse(prefix)
+                && !rest.is_empty()
+            {
+                return Input { path: PathBuf::from(rest), sensor: Some(tagged) };
+            }
+            Input { path: f.clone(), sensor }
+        })
+        .collect()
+}
+
+/// Parses `--sensor` values for clap.
+pub fn sensor_arg(s: &str) -> Result<Sensor, String> {
+    Sensor::parse(s).ok_or_else(|| format!("unknown sensor {s:?} (use uav, mbes or other)"))
+}

@@ -1,0 +1,12 @@
+//! blockscan: individual wave-dissipating blocks and their 6D poses from breakwater point clouds.
+//!
+//! The crate follows the data flow of the product (see README.md):
+//! survey files → [`cloud`] (Scene with an f64 origin) → segmentation → pose → type → [`plan`].
+//! Block types come from the [`catalog`]; shared math lives in [`geom`].
+
+pub mod catalog;
+pub mod cli;
+pub mod cloud;
+pub mod fs;
+pub mod geom;
+pub mod plan;

@@ -1,0 +1,41 @@
+//! The `blockscan` command line.
+
+use blockscan::cli;
+use clap::{Parser, Subcommand};
+
+/// Wave-dissipating blocks from breakwater point clouds.
+#[derive(Parser, Debug)]
+#[command(name = "blockscan", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Describe point-cloud files: format, points, bounds, fields, density.
+    Info(cli::info::InfoArgs),
+    /// Merge clouds and write PLY, LAS or LAZ in survey coordinates.
+    Convert(cli::convert::ConvertArgs),
+    /// Block catalog: generate the parametric catalog, describe a catalog.
+    Blocks(cli::blocks::BlocksArgs),
+    /// Benchmarks that print a table.
+    Bench(cli::bench::BenchArgs),
+}
+
+fn main() -> std::process::ExitCode {
+    let args = Cli::parse();
+    let result = match args.command {
+        Command::Info(a) => cli::info::run(a),
+        Command::Convert(a) => cli::convert::run(a),
+        Command::Blocks(a) => cli::blocks::run(a),
+        Command::Bench(a) => cli::bench::run(a),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
