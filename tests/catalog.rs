@@ -21,15 +21,27 @@ fn shipped_catalog_loads_and_is_sound() {
         assert!(b.volume > 0.0, "{}", b.name);
         assert_eq!(b.samples.len(), blockscan::catalog::SAMPLE_COUNT);
         assert!(b.symmetry_declared, "{}", b.name);
-        assert!(b.mesh.centroid().length() < 1e-3 * b.height, "{}: centroid off the origin", b.name);
+        assert!(
+            b.mesh.centroid().length() < 1e-3 * b.height,
+            "{}: centroid off the origin",
+            b.name
+        );
         let mass = b.mass_t.unwrap();
         let from_volume = b.volume * CONCRETE_DENSITY_T_M3;
-        assert!((from_volume / mass - 1.0).abs() < 0.01, "{}: {mass} t vs {from_volume} t from the volume", b.name);
+        assert!(
+            (from_volume / mass - 1.0).abs() < 0.01,
+            "{}: {mass} t vs {from_volume} t from the volume",
+            b.name
+        );
         verify(&b.symmetry, &b.mesh, default_tolerance(&b.mesh)).unwrap();
         match b.family.as_str() {
             "tetrapod" => {
                 let ratio = b.volume / b.height.powi(3);
-                assert!((ratio / 0.28 - 1.0).abs() < 0.10, "{}: volume {ratio} H³", b.name);
+                assert!(
+                    (ratio / 0.28 - 1.0).abs() < 0.10,
+                    "{}: volume {ratio} H³",
+                    b.name
+                );
                 assert_eq!(b.symmetry.order(), 12);
             }
             "dolos" => assert_eq!(b.symmetry.order(), 4),
@@ -47,7 +59,11 @@ fn numerically_found_groups() {
     let catalog = Catalog::load(&shipped()).unwrap();
     for b in &catalog.blocks {
         let g = find_symmetry(&b.mesh, default_tolerance(&b.mesh));
-        let expected = if b.family == "tetrapod" { ("tetrahedral", 12) } else { ("d2", 4) };
+        let expected = if b.family == "tetrapod" {
+            ("tetrahedral", 12)
+        } else {
+            ("d2", 4)
+        };
         assert_eq!((g.name.as_str(), g.order()), expected, "{}", b.name);
     }
 }
@@ -60,12 +76,21 @@ fn shipped_catalog_is_what_generate_writes() {
         generate::write_standard_catalog(shipped().parent().unwrap()).unwrap();
     }
     let text = |p: &Path| std::fs::read_to_string(p).unwrap();
-    assert_eq!(text(&fresh), text(&shipped()), "catalog.toml differs: run `blockscan blocks generate`");
+    assert_eq!(
+        text(&fresh),
+        text(&shipped()),
+        "catalog.toml differs: run `blockscan blocks generate`"
+    );
     for b in generate::standard_blocks() {
         let a = mesh::read_ply(&dir.path().join(&b.mesh_file)).unwrap();
         let s = mesh::read_ply(&shipped().parent().unwrap().join(&b.mesh_file)).unwrap();
         assert_eq!(a.triangles, s.triangles, "{}", b.name);
-        let worst = a.vertices.iter().zip(&s.vertices).map(|(x, y)| x.distance(*y)).fold(0.0_f32, f32::max);
+        let worst = a
+            .vertices
+            .iter()
+            .zip(&s.vertices)
+            .map(|(x, y)| x.distance(*y))
+            .fold(0.0_f32, f32::max);
         assert!(worst < 1e-5, "{}: vertices differ by {worst} m", b.name);
     }
 }
@@ -77,7 +102,9 @@ struct Fixture {
 
 impl Fixture {
     fn new() -> Fixture {
-        Fixture { dir: tempfile::tempdir().unwrap() }
+        Fixture {
+            dir: tempfile::tempdir().unwrap(),
+        }
     }
 
     fn path(&self, name: &str) -> PathBuf {
@@ -114,7 +141,11 @@ fn loads_all_formats_and_millimetres() {
     .concat();
     let c = f.load(&text).unwrap();
     for b in &c.blocks {
-        assert!((b.volume - m.volume()).abs() < 1e-3 * m.volume(), "{}", b.name);
+        assert!(
+            (b.volume - m.volume()).abs() < 1e-3 * m.volume(),
+            "{}",
+            b.name
+        );
         assert!((b.height - 1.5).abs() < 1e-4, "{}", b.name);
         assert_eq!(b.symmetry.order(), 12, "{}", b.name);
     }
@@ -131,7 +162,9 @@ fn declared_group_about_other_axes_is_found() {
         *v = (turn * v.as_dvec3()).as_vec3();
     }
     mesh::write_ply(&f.path("t.ply"), &m).unwrap();
-    let c = f.load(&entry("T", "t.ply", "symmetry = \"tetrahedral\"")).unwrap();
+    let c = f
+        .load(&entry("T", "t.ply", "symmetry = \"tetrahedral\""))
+        .unwrap();
     let g = &c.blocks[0].symmetry;
     assert_eq!(g.order(), 12);
     assert!(g.contains(turn * SymmetryGroup::tetrahedral().rotations[5] * turn.transpose()));
@@ -143,7 +176,10 @@ fn missing_mesh_names_the_path() {
     let e = f.load(&entry("TP9", "meshes/nowhere.ply", "")).unwrap_err();
     assert!(matches!(e, CatalogError::MissingMesh { .. }), "{e:?}");
     let msg = e.to_string();
-    assert!(msg.contains("meshes/nowhere.ply") && msg.contains("TP9") && msg.contains("catalog.toml"), "{msg}");
+    assert!(
+        msg.contains("meshes/nowhere.ply") && msg.contains("TP9") && msg.contains("catalog.toml"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -155,7 +191,10 @@ fn non_watertight_mesh_names_the_file() {
     let e = f.load(&entry("H", "holey.ply", "")).unwrap_err();
     let msg = e.to_string();
     assert!(matches!(e, CatalogError::NotWatertight { .. }), "{e:?}");
-    assert!(msg.contains("holey.ply") && msg.contains("3 boundary edges"), "{msg}");
+    assert!(
+        msg.contains("holey.ply") && msg.contains("3 boundary edges"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -192,18 +231,28 @@ fn truncated_binary_stl() {
     std::fs::write(f.path("cut.stl"), &bytes[..bytes.len() / 2]).unwrap();
     let e = f.load(&entry("S", "cut.stl", "")).unwrap_err();
     let msg = e.to_string();
-    assert!(msg.contains("cut.stl") && msg.contains("truncated"), "{msg}");
+    assert!(
+        msg.contains("cut.stl") && msg.contains("truncated"),
+        "{msg}"
+    );
 }
 
 #[test]
 fn wrong_declared_symmetry() {
     let f = Fixture::new();
     mesh::write_ply(&f.path("d.ply"), &dolos(2.0)).unwrap();
-    let e = f.load(&entry("DL", "d.ply", "symmetry = \"tetrahedral\"")).unwrap_err();
+    let e = f
+        .load(&entry("DL", "d.ply", "symmetry = \"tetrahedral\""))
+        .unwrap_err();
     let msg = e.to_string();
     assert!(matches!(e, CatalogError::SymmetryMismatch { .. }), "{e:?}");
-    assert!(msg.contains("\"DL\"") && msg.contains("tetrahedral") && msg.contains("d2 (order 4)"), "{msg}");
-    let e = f.load(&entry("DL", "d.ply", "symmetry = \"c4\"")).unwrap_err();
+    assert!(
+        msg.contains("\"DL\"") && msg.contains("tetrahedral") && msg.contains("d2 (order 4)"),
+        "{msg}"
+    );
+    let e = f
+        .load(&entry("DL", "d.ply", "symmetry = \"c4\""))
+        .unwrap_err();
     assert!(matches!(e, CatalogError::SymmetryMismatch { .. }), "{e:?}");
 }
 
@@ -212,16 +261,30 @@ fn entry_errors() {
     let f = Fixture::new();
     mesh::write_ply(&f.path("d.ply"), &dolos(1.0)).unwrap();
     let dup = [entry("A", "d.ply", ""), entry("A", "d.ply", "")].concat();
-    assert!(matches!(f.load(&dup), Err(CatalogError::DuplicateName { .. })));
+    assert!(matches!(
+        f.load(&dup),
+        Err(CatalogError::DuplicateName { .. })
+    ));
     let e = f.load(&entry("A", "d.ply", "units = \"ft\"")).unwrap_err();
-    assert!(matches!(e, CatalogError::UnknownUnits { .. }) && e.to_string().contains("ft"), "{e}");
-    let e = f.load(&entry("A", "d.ply", "symmetry = \"d0\"")).unwrap_err();
+    assert!(
+        matches!(e, CatalogError::UnknownUnits { .. }) && e.to_string().contains("ft"),
+        "{e}"
+    );
+    let e = f
+        .load(&entry("A", "d.ply", "symmetry = \"d0\""))
+        .unwrap_err();
     assert!(matches!(e, CatalogError::UnknownSymmetry { .. }), "{e}");
     let e = f.load(&entry("A", "d.ply", "mass_t = -1.0")).unwrap_err();
     assert!(matches!(e, CatalogError::InvalidEntry { .. }), "{e}");
     assert!(matches!(f.load(""), Err(CatalogError::Empty { .. })));
-    assert!(matches!(f.load("[[block]]\nname = 3\n"), Err(CatalogError::Parse { .. })));
-    assert!(matches!(Catalog::load(&f.path("absent.toml")), Err(CatalogError::Read { .. })));
+    assert!(matches!(
+        f.load("[[block]]\nname = 3\n"),
+        Err(CatalogError::Parse { .. })
+    ));
+    assert!(matches!(
+        Catalog::load(&f.path("absent.toml")),
+        Err(CatalogError::Read { .. })
+    ));
 }
 
 fn binary_stl(m: &TriMesh) -> Vec<u8> {

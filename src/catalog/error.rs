@@ -8,12 +8,12 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum CatalogError {
     /// The catalog file could not be read (missing, unreadable).
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {error}", path.display())]
     Read {
         /// The catalog file.
         path: PathBuf,
         /// The underlying error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The catalog is not valid TOML or does not follow the schema (unknown or missing keys,
     /// wrong types); the message has the line and column.
@@ -59,14 +59,14 @@ pub enum CatalogError {
         units: String,
     },
     /// `symmetry` names no known group.
-    #[error("{}: block {block:?}: {source}", catalog.display())]
+    #[error("{}: block {block:?}: {error}", catalog.display())]
     UnknownSymmetry {
         /// The catalog file.
         catalog: PathBuf,
         /// The block.
         block: String,
         /// The unknown name.
-        source: UnknownSymmetry,
+        error: UnknownSymmetry,
     },
     /// The mesh file named by a block does not exist (relative paths are resolved against
     /// the catalog's folder).
@@ -80,14 +80,14 @@ pub enum CatalogError {
         mesh: PathBuf,
     },
     /// The mesh file exists but could not be read or parsed (the source names the file and place).
-    #[error("{}: block {block:?}: {source}", catalog.display())]
+    #[error("{}: block {block:?}: {error}", catalog.display())]
     Mesh {
         /// The catalog file.
         catalog: PathBuf,
         /// The block.
         block: String,
         /// What went wrong in the mesh file.
-        source: MeshError,
+        error: MeshError,
     },
     /// The mesh is not a closed, consistently oriented surface (holes, flipped or degenerate
     /// triangles). Pose fitting and volume need a closed mesh: repair it in a mesh editor.
@@ -123,16 +123,16 @@ pub enum CatalogError {
         /// The block.
         block: String,
         /// The worst deviation of the declared group.
-        mismatch: SymmetryMismatch,
+        mismatch: Box<SymmetryMismatch>,
         /// The group found numerically, e.g. "tetrahedral (order 12)".
         found: String,
     },
     /// A catalog or mesh file could not be written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {error}", path.display())]
     Write {
         /// The file.
         path: PathBuf,
         /// The underlying error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
 }

@@ -90,14 +90,19 @@ impl Units {
 impl CatalogFile {
     /// Reads and parses a catalog file.
     pub fn read(path: &Path) -> Result<CatalogFile, CatalogError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|source| CatalogError::Read { path: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|error| CatalogError::Read {
+            path: path.to_path_buf(),
+            error,
+        })?;
         CatalogFile::parse(path, &text)
     }
 
     /// Parses catalog text; `path` names the file in errors.
     pub fn parse(path: &Path, text: &str) -> Result<CatalogFile, CatalogError> {
-        toml::from_str(text).map_err(|e| CatalogError::Parse { path: path.to_path_buf(), message: e.to_string() })
+        toml::from_str(text).map_err(|e| CatalogError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })
     }
 
     /// The catalog as TOML, each line of `header` written first as a `#` comment.
@@ -126,8 +131,12 @@ impl CatalogFile {
 
     /// Writes the catalog atomically (see [`CatalogFile::to_toml`]).
     pub fn write(&self, path: &Path, header: &str) -> Result<(), CatalogError> {
-        crate::fs::write_bytes_atomic(path, self.to_toml(header).as_bytes())
-            .map_err(|source| CatalogError::Write { path: path.to_path_buf(), source })
+        crate::fs::write_bytes_atomic(path, self.to_toml(header).as_bytes()).map_err(|error| {
+            CatalogError::Write {
+                path: path.to_path_buf(),
+                error,
+            }
+        })
     }
 }
 
@@ -174,24 +183,43 @@ mod tests {
         };
         let text = file.to_toml("made by a test\n\nsecond line");
         assert!(text.starts_with("# made by a test\n#\n# second line\n"));
-        assert_eq!(CatalogFile::parse(Path::new("c.toml"), &text).unwrap(), file);
+        assert_eq!(
+            CatalogFile::parse(Path::new("c.toml"), &text).unwrap(),
+            file
+        );
     }
 
     #[test]
     fn defaults_and_unknown_keys() {
-        let f = CatalogFile::parse(Path::new("c.toml"), "[[block]]\nname = \"A\"\nmesh = \"a.obj\"\n").unwrap();
+        let f = CatalogFile::parse(
+            Path::new("c.toml"),
+            "[[block]]\nname = \"A\"\nmesh = \"a.obj\"\n",
+        )
+        .unwrap();
         assert_eq!(f.blocks[0].units, "m");
         assert_eq!(f.blocks[0].symmetry, None);
-        let e = CatalogFile::parse(Path::new("c.toml"), "[[block]]\nname = \"A\"\nmesh = \"a.obj\"\nsymetry = \"d2\"\n")
-            .unwrap_err()
-            .to_string();
+        let e = CatalogFile::parse(
+            Path::new("c.toml"),
+            "[[block]]\nname = \"A\"\nmesh = \"a.obj\"\nsymetry = \"d2\"\n",
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("c.toml") && e.contains("symetry"), "{e}");
     }
 
     #[test]
     fn mesh_paths() {
-        assert_eq!(resolve_mesh_path(Path::new("/x/cat.toml"), "m/a.ply"), PathBuf::from("/x/m/a.ply"));
-        assert_eq!(resolve_mesh_path(Path::new("cat.toml"), "a.ply"), PathBuf::from("a.ply"));
-        assert_eq!(resolve_mesh_path(Path::new("/x/cat.toml"), "/abs/a.ply"), PathBuf::from("/abs/a.ply"));
+        assert_eq!(
+            resolve_mesh_path(Path::new("/x/cat.toml"), "m/a.ply"),
+            PathBuf::from("/x/m/a.ply")
+        );
+        assert_eq!(
+            resolve_mesh_path(Path::new("cat.toml"), "a.ply"),
+            PathBuf::from("a.ply")
+        );
+        assert_eq!(
+            resolve_mesh_path(Path::new("/x/cat.toml"), "/abs/a.ply"),
+            PathBuf::from("/abs/a.ply")
+        );
     }
 }

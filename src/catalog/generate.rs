@@ -8,7 +8,7 @@
 
 use super::file::{BlockEntry, CatalogFile};
 use super::parametric::{dolos, tetrapod};
-use super::{mesh, CatalogError, TriMesh};
+use super::{CatalogError, TriMesh, mesh};
 use std::path::{Path, PathBuf};
 
 /// Density of the concrete the masses assume (t/m³).
@@ -84,7 +84,9 @@ pub fn standard_blocks() -> Vec<StandardBlock> {
         height: shape.height_for_mass(mass_t),
         mesh_file: format!("meshes/{}_{mass_t}t.ply", shape.family()),
     };
-    let tetrapods = TETRAPOD_MASSES_T.iter().map(|&m| make("TP", Shape::Tetrapod, m));
+    let tetrapods = TETRAPOD_MASSES_T
+        .iter()
+        .map(|&m| make("TP", Shape::Tetrapod, m));
     let dolosse = DOLOS_MASSES_T.iter().map(|&m| make("DL", Shape::Dolos, m));
     tetrapods.chain(dolosse).collect()
 }
@@ -93,13 +95,19 @@ pub fn standard_blocks() -> Vec<StandardBlock> {
 /// `out/catalog.toml`; returns the catalog path. Existing files are replaced atomically.
 pub fn write_standard_catalog(out: &Path) -> Result<PathBuf, CatalogError> {
     let meshes = out.join("meshes");
-    std::fs::create_dir_all(&meshes).map_err(|source| CatalogError::Write { path: meshes.clone(), source })?;
+    std::fs::create_dir_all(&meshes).map_err(|error| CatalogError::Write {
+        path: meshes.clone(),
+        error,
+    })?;
     let mut file = CatalogFile::default();
     for b in standard_blocks() {
         let path = out.join(&b.mesh_file);
         mesh::write_ply(&path, &b.shape.mesh(b.height)).map_err(|e| match e {
-            mesh::MeshError::Io { path, source } => CatalogError::Write { path, source },
-            other => CatalogError::Write { path: path.clone(), source: std::io::Error::other(other.to_string()) },
+            mesh::MeshError::Io { path, error } => CatalogError::Write { path, error },
+            other => CatalogError::Write {
+                path: path.clone(),
+                error: std::io::Error::other(other.to_string()),
+            },
         })?;
         file.blocks.push(BlockEntry {
             name: b.name,

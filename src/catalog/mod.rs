@@ -61,7 +61,13 @@ pub struct BlockType {
 impl BlockType {
     /// A block type from an in-memory closed mesh (metres). With `symmetry` `None` the group
     /// is found numerically; a given group is used as it is. The hash covers the mesh data.
-    pub fn from_mesh(name: &str, family: &str, mass_t: Option<f64>, mesh: TriMesh, symmetry: Option<SymmetryGroup>) -> BlockType {
+    pub fn from_mesh(
+        name: &str,
+        family: &str,
+        mass_t: Option<f64>,
+        mesh: TriMesh,
+        symmetry: Option<SymmetryGroup>,
+    ) -> BlockType {
         let mut hasher = blake3::Hasher::new();
         for v in &mesh.vertices {
             for c in v.to_array() {
@@ -74,8 +80,19 @@ impl BlockType {
             }
         }
         let declared = symmetry.is_some();
-        let symmetry = symmetry.unwrap_or_else(|| symmetry_check::find_symmetry(&mesh, symmetry_check::default_tolerance(&mesh)));
-        Self::assemble(name, family, mass_t, mesh, PathBuf::new(), symmetry, declared, *hasher.finalize().as_bytes())
+        let symmetry = symmetry.unwrap_or_else(|| {
+            symmetry_check::find_symmetry(&mesh, symmetry_check::default_tolerance(&mesh))
+        });
+        Self::assemble(
+            name,
+            family,
+            mass_t,
+            mesh,
+            PathBuf::new(),
+            symmetry,
+            declared,
+            *hasher.finalize().as_bytes(),
+        )
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -126,16 +143,28 @@ impl Catalog {
     /// against `path`'s folder.
     pub fn from_file(path: &Path, file: &CatalogFile) -> Result<Catalog, CatalogError> {
         if file.blocks.is_empty() {
-            return Err(CatalogError::Empty { path: path.to_path_buf() });
+            return Err(CatalogError::Empty {
+                path: path.to_path_buf(),
+            });
         }
         let mut names = HashSet::new();
         for b in &file.blocks {
             if !names.insert(b.name.as_str()) {
-                return Err(CatalogError::DuplicateName { path: path.to_path_buf(), name: b.name.clone() });
+                return Err(CatalogError::DuplicateName {
+                    path: path.to_path_buf(),
+                    name: b.name.clone(),
+                });
             }
         }
-        let blocks = file.blocks.iter().map(|b| load_block(path, b)).collect::<Result<Vec<_>, _>>()?;
-        Ok(Catalog { path: path.to_path_buf(), blocks })
+        let blocks = file
+            .blocks
+            .iter()
+            .map(|b| load_block(path, b))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Catalog {
+            path: path.to_path_buf(),
+            blocks,
+        })
     }
 
     /// The block type called `name`.
@@ -163,34 +192,52 @@ fn load_block(catalog: &Path, entry: &BlockEntry) -> Result<BlockType, CatalogEr
         units: entry.units.clone(),
     })?;
     let declared = match &entry.symmetry {
-        Some(name) => Some(SymmetryGroup::from_name(name).map_err(|source| CatalogError::UnknownSymmetry {
-            catalog: catalog.to_path_buf(),
-            block: block.clone(),
-            source,
+        Some(name) => Some(SymmetryGroup::from_name(name).map_err(|error| {
+            CatalogError::UnknownSymmetry {
+                catalog: catalog.to_path_buf(),
+                block: block.clone(),
+                error,
+            }
         })?),
         None => None,
     };
     let mesh_path = file::resolve_mesh_path(catalog, &entry.mesh);
     if !mesh_path.is_file() {
-        return Err(CatalogError::MissingMesh { catalog: catalog.to_path_buf(), block, mesh: mesh_path });
+        return Err(CatalogError::MissingMesh {
+            catalog: catalog.to_path_buf(),
+            block,
+            mesh: mesh_path,
+        });
     }
-    let mesh_error = |source| CatalogError::Mesh { catalog: catalog.to_path_buf(), block: block.clone(), source };
-    let bytes = std::fs::read(&mesh_path).map_err(|source| mesh_error(mesh::MeshError::Io { path: mesh_path.clone(), source }))?;
+    let mesh_error = |error| CatalogError::Mesh {
+        catalog: catalog.to_path_buf(),
+        block: block.clone(),
+        error,
+    };
+    let bytes = std::fs::read(&mesh_path).map_err(|error| {
+        mesh_error(mesh::MeshError::Io {
+            path: mesh_path.clone(),
+            error,
+        })
+    })?;
     let mut hasher = blake3::Hasher::new();
     hasher.update(&bytes);
     hasher.update(b"\0units=");
     hasher.update(units.as_str().as_bytes());
     let mesh_hash = *hasher.finalize().as_bytes();
-    let mesh = mesh::read_mesh_bytes(&mesh_path, &bytes).map_err(mesh_error)?.scaled(units.to_metres());
+    let mesh = mesh::read_mesh_bytes(&mesh_path, &bytes)
+        .map_err(mesh_error)?
+        .scaled(units.to_metres());
 
-    mesh.check_watertight().map_err(|defect| CatalogError::NotWatertight {
-        catalog: catalog.to_path_buf(),
-        block: block.clone(),
-        mesh: mesh_path.clone(),
-        defect,
-    })?;
+    mesh.check_watertight()
+        .map_err(|defect| CatalogError::NotWatertight {
+            catalog: catalog.to_path_buf(),
+            block: block.clone(),
+            mesh: mesh_path.clone(),
+            defect,
+        })?;
     let volume = mesh.volume();
-    if !(volume > 0.0) {
+    if volume.is_nan() || volume <= 0.0 {
         return Err(CatalogError::NonPositiveVolume {
             catalog: catalog.to_path_buf(),
             block,
@@ -213,7 +260,7 @@ fn load_block(catalog: &Path, entry: &BlockEntry) -> Result<BlockType, CatalogEr
                     return Err(CatalogError::SymmetryMismatch {
                         catalog: catalog.to_path_buf(),
                         block,
-                        mismatch,
+                        mismatch: Box::new(mismatch),
                         found: format!("{} (order {})", found.name, found.order()),
                     });
                 }
@@ -221,5 +268,14 @@ fn load_block(catalog: &Path, entry: &BlockEntry) -> Result<BlockType, CatalogEr
         },
     };
     let declared = entry.symmetry.is_some();
-    Ok(BlockType::assemble(&entry.name, &entry.family, entry.mass_t, mesh, mesh_path, symmetry, declared, mesh_hash))
+    Ok(BlockType::assemble(
+        &entry.name,
+        &entry.family,
+        entry.mass_t,
+        mesh,
+        mesh_path,
+        symmetry,
+        declared,
+        mesh_hash,
+    ))
 }

@@ -16,14 +16,16 @@ pub fn sample_surface(mesh: &TriMesh, n: usize, seed: u64) -> Vec<(Vec3, Vec3)> 
         total += 0.5 * f64::from((b - a).cross(c - a).length());
         cumulative.push(total);
     }
-    if !(total > 0.0) {
+    if total.is_nan() || total <= 0.0 {
         return Vec::new();
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut out = Vec::with_capacity(n);
     for _ in 0..n {
         let pick = rng.random::<f64>() * total;
-        let t = cumulative.partition_point(|&c| c <= pick).min(cumulative.len() - 1);
+        let t = cumulative
+            .partition_point(|&c| c <= pick)
+            .min(cumulative.len() - 1);
         let [a, b, c] = corners(mesh, &mesh.triangles[t]);
         let (mut u, mut v) = (rng.random::<f32>(), rng.random::<f32>());
         if u + v > 1.0 {
@@ -52,7 +54,9 @@ mod tests {
         assert_ne!(a, sample_surface(&m, 2000, 8));
         for (p, n) in &a {
             // On a face of the unit cube, normal pointing out of that face.
-            let on_face = [p.x, p.y, p.z].iter().any(|c| c.abs() < 1e-6 || (c - 1.0).abs() < 1e-6);
+            let on_face = [p.x, p.y, p.z]
+                .iter()
+                .any(|c| c.abs() < 1e-6 || (c - 1.0).abs() < 1e-6);
             assert!(on_face, "{p:?}");
             let inward = *p - Vec3::splat(0.5);
             assert!(n.dot(inward) > 0.0 && (n.length() - 1.0).abs() < 1e-6);

@@ -18,12 +18,20 @@ pub fn summary_table(catalog: &Catalog) -> String {
     for b in &catalog.blocks {
         rows.push([
             b.name.clone(),
-            if b.family.is_empty() { "-".into() } else { b.family.clone() },
+            if b.family.is_empty() {
+                "-".into()
+            } else {
+                b.family.clone()
+            },
             b.mass_t.map_or("-".into(), |m| format!("{m:.1}")),
             format!("{:.3}", b.height),
             format!("{:.3}", b.volume),
             format!("{:.3}", b.diameter),
-            format!("{}{}", b.symmetry.name, if b.symmetry_declared { "" } else { " (found)" }),
+            format!(
+                "{}{}",
+                b.symmetry.name,
+                if b.symmetry_declared { "" } else { " (found)" }
+            ),
             b.symmetry.order().to_string(),
             b.mesh.triangles.len().to_string(),
         ]);

@@ -8,9 +8,9 @@
 //! origin can only have the trivial group.
 
 use super::TriMesh;
+use crate::geom::SymmetryGroup;
 use crate::geom::rotation::{rotation_angle_deg, rotation_axis};
 use crate::geom::symmetry::tetrahedral_axes;
-use crate::geom::SymmetryGroup;
 use glam::{DMat3, DVec3, Vec3};
 use parry3d::query::PointQuery;
 use std::f64::consts::TAU;
@@ -50,7 +50,8 @@ impl SurfaceDistance {
     /// The surface of `mesh`; `None` when it has no (valid) triangles.
     pub fn new(mesh: &TriMesh) -> Option<SurfaceDistance> {
         mesh.check_indices().ok()?;
-        let shape = parry3d::shape::TriMesh::new(mesh.vertices.clone(), mesh.triangles.clone()).ok()?;
+        let shape =
+            parry3d::shape::TriMesh::new(mesh.vertices.clone(), mesh.triangles.clone()).ok()?;
         Some(SurfaceDistance { shape })
     }
 
@@ -72,7 +73,12 @@ impl Tester {
     fn new(mesh: &TriMesh) -> Option<Tester> {
         let surface = SurfaceDistance::new(mesh)?;
         let stride = mesh.vertices.len().div_ceil(MAX_TEST_VERTICES).max(1);
-        let mut points: Vec<DVec3> = mesh.vertices.iter().step_by(stride).map(|v| v.as_dvec3()).collect();
+        let mut points: Vec<DVec3> = mesh
+            .vertices
+            .iter()
+            .step_by(stride)
+            .map(|v| v.as_dvec3())
+            .collect();
         points.sort_by(|a, b| b.length_squared().total_cmp(&a.length_squared()));
         Some(Tester { surface, points })
     }
@@ -99,7 +105,11 @@ pub fn default_tolerance(mesh: &TriMesh) -> f64 {
 
 /// Checks that every rotation of `group` maps `mesh` onto itself within `tolerance_m`;
 /// returns the largest deviation found (m).
-pub fn verify(group: &SymmetryGroup, mesh: &TriMesh, tolerance_m: f64) -> Result<f64, SymmetryMismatch> {
+pub fn verify(
+    group: &SymmetryGroup,
+    mesh: &TriMesh,
+    tolerance_m: f64,
+) -> Result<f64, SymmetryMismatch> {
     let mismatch = |deviation_m: f64, r: DMat3| SymmetryMismatch {
         group: group.name.clone(),
         deviation_m,
@@ -108,7 +118,11 @@ pub fn verify(group: &SymmetryGroup, mesh: &TriMesh, tolerance_m: f64) -> Result
         axis: rotation_axis(r).unwrap_or(DVec3::Z),
     };
     let Some(tester) = Tester::new(mesh) else {
-        return if group.order() <= 1 { Ok(0.0) } else { Err(mismatch(f64::INFINITY, group.rotations[group.order() - 1])) };
+        return if group.order() <= 1 {
+            Ok(0.0)
+        } else {
+            Err(mismatch(f64::INFINITY, group.rotations[group.order() - 1]))
+        };
     };
     let mut worst = (0.0_f64, DMat3::IDENTITY);
     for &g in &group.rotations {
@@ -117,7 +131,11 @@ pub fn verify(group: &SymmetryGroup, mesh: &TriMesh, tolerance_m: f64) -> Result
             worst = (d, g);
         }
     }
-    if worst.0 <= tolerance_m { Ok(worst.0) } else { Err(mismatch(worst.0, worst.1)) }
+    if worst.0 <= tolerance_m {
+        Ok(worst.0)
+    } else {
+        Err(mismatch(worst.0, worst.1))
+    }
 }
 
 /// Finds the rotational symmetry group of `mesh` about the model origin, within
@@ -130,7 +148,9 @@ pub fn verify(group: &SymmetryGroup, mesh: &TriMesh, tolerance_m: f64) -> Result
 /// frame of the found axes and verified as a whole (falling back to smaller groups).
 /// The result's rotations are in the mesh's own frame.
 pub fn find_symmetry(mesh: &TriMesh, tolerance_m: f64) -> SymmetryGroup {
-    let Some(tester) = Tester::new(mesh) else { return SymmetryGroup::identity() };
+    let Some(tester) = Tester::new(mesh) else {
+        return SymmetryGroup::identity();
+    };
     let mut found: Vec<(DVec3, u32)> = Vec::new();
     for axis in candidate_axes(mesh, &tester.points) {
         let mut best = 0;
@@ -144,9 +164,12 @@ pub fn find_symmetry(mesh: &TriMesh, tolerance_m: f64) -> SymmetryGroup {
             found.push((axis, best));
         }
     }
-    found.sort_by(|a, b| b.1.cmp(&a.1));
+    found.sort_by_key(|a| std::cmp::Reverse(a.1));
     for group in groups_from_axes(&found) {
-        let ok = group.rotations.iter().all(|&g| tester.deviation(g, tolerance_m) <= tolerance_m);
+        let ok = group
+            .rotations
+            .iter()
+            .all(|&g| tester.deviation(g, tolerance_m) <= tolerance_m);
         if ok {
             return group;
         }
@@ -165,7 +188,9 @@ fn groups_from_axes(found: &[(DVec3, u32)]) -> Vec<SymmetryGroup> {
         out.push(SymmetryGroup::octahedral().in_frame(frame(a, b)));
     }
     // Tetrahedral: two 3-fold axes at 109.47° (or 70.53°; flip one).
-    if let Some((a, b)) = pair_at(&threes, -1.0 / 3.0).or_else(|| pair_at(&threes, 1.0 / 3.0).map(|(a, b)| (a, -b))) {
+    if let Some((a, b)) =
+        pair_at(&threes, -1.0 / 3.0).or_else(|| pair_at(&threes, 1.0 / 3.0).map(|(a, b)| (a, -b)))
+    {
         let legs = tetrahedral_axes();
         // Frame taking leg 0 to a and leg 1's direction to b.
         let ideal = frame(legs[0], legs[1]);
@@ -173,14 +198,19 @@ fn groups_from_axes(found: &[(DVec3, u32)]) -> Vec<SymmetryGroup> {
     }
     // Dihedral or cyclic about the highest-order axis.
     if let Some(&(main, n)) = found.first() {
-        let perpendicular_two = found.iter().find(|(a, k)| *k % 2 == 0 && a.dot(main).abs() < 1e-3).map(|a| a.0);
+        let perpendicular_two = found
+            .iter()
+            .find(|(a, k)| *k % 2 == 0 && a.dot(main).abs() < 1e-3)
+            .map(|a| a.0);
         if n >= 2 {
             if let Some(b) = perpendicular_two {
                 out.push(SymmetryGroup::dihedral(n).in_frame(frame(main, b)));
             }
             out.push(SymmetryGroup::cyclic(n).in_frame(frame(main, main.any_orthonormal_vector())));
             if n % 2 == 0 && n > 2 {
-                out.push(SymmetryGroup::cyclic(2).in_frame(frame(main, main.any_orthonormal_vector())));
+                out.push(
+                    SymmetryGroup::cyclic(2).in_frame(frame(main, main.any_orthonormal_vector())),
+                );
             }
         }
         // A 2-fold axis alone (when the main axis failed as a whole group).
@@ -253,7 +283,11 @@ fn candidate_axes(mesh: &TriMesh, far_first: &[DVec3]) -> Vec<DVec3> {
     base.extend(&means);
     for (i, &a) in means.iter().enumerate() {
         for &b in &means[i + 1..] {
-            base.extend([a + b, a - b, a.cross(b)].iter().filter_map(|v| v.try_normalize()));
+            base.extend(
+                [a + b, a - b, a.cross(b)]
+                    .iter()
+                    .filter_map(|v| v.try_normalize()),
+            );
         }
     }
     let mut out: Vec<DVec3> = Vec::new();
@@ -338,6 +372,9 @@ mod tests {
         let g = find_symmetry(&brick, default_tolerance(&brick));
         assert_eq!((g.name.as_str(), g.order()), ("d2", 4));
         let off_centre = cube.translated(Vec3::new(0.3, 0.2, 0.1));
-        assert_eq!(find_symmetry(&off_centre, default_tolerance(&off_centre)).order(), 1);
+        assert_eq!(
+            find_symmetry(&off_centre, default_tolerance(&off_centre)).order(),
+            1
+        );
     }
 }

@@ -1,7 +1,7 @@
 //! `blockscan blocks`: write the built-in block catalog, or describe a catalog.
 
+use crate::catalog::{Catalog, generate, summary};
 use anyhow::Context;
-use crate::catalog::{generate, summary, Catalog};
 use std::path::PathBuf;
 
 /// Block catalogs: generate the built-in one, or show what a catalog holds.

@@ -310,15 +310,7 @@ impl Chunk {
             self.pts.normals.push(Vec3::new(get(n[0]) as f32, get(n[1]) as f32, get(n[2]) as f32));
         }
         if let Some((c, scale)) = layout.colors {
-            let conv = |v: f64| -> u8 {
-                let v = match scale {
-                    ColorScale::Byte => v,
-                    ColorScale::Short => v / 257.0,
-                    ColorScale::Unit => v * 255.0,
-                };
-                v.round().clamp(0.0, 255.0) as u8
-            };
-            self.pts.colors.push([conv(get(c[0])), conv(get(c[1])), conv(get(c[2]))]);
+            self.pts.colors.push([color_byte(get(c[0]), scale), color_byte(get(c[1]), scale), color_byte(get(c[2]), scale)]);
         }
         for ((i, _, _), values) in layout.fields.iter().zip(self.fields.iter_mut()) {
             let v = get(*i);
@@ -447,13 +439,7 @@ fn read_binary_body(
     const ROWS_PER_TASK: usize = 1 << 16;
     let chunks: Vec<Chunk> = body
         .par_chunks(ROWS_PER_TASK * stride)
-        .map(|part| {
-            let mut chunk = Chunk::new(layout, part.len() / stride);
-            for row in part.chunks_exact(stride) {
-                chunk.push_row(layout, origin, |i| get_in(row, i));
-            }
-            chunk
-        })
+        .map(|part| decode_fixed_rows(part, stride, &prop_at, big, layout, origin))
         .collect();
     let mut all = Chunk::new(layout, 0);
     all.pts.points.reserve(vertex.count);
@@ -461,6 +447,113 @@ fn read_binary_body(
         all.append(c);
     }
     Ok((all.into_cloud(path, layout), origin))
+}
+
+/// Decodes one property of every row into f64, column by column: the type
+/// dispatch happens once per column, not once per value.
+fn decode_column(rows: &[u8], stride: usize, (at, ty): (usize, ScalarType), big: bool, out: &mut Vec<f64>) {
+    out.clear();
+    macro_rules! column {
+        ($t:ty, $n:expr) => {
+            out.extend(rows.chunks_exact(stride).map(|r| {
+                let mut a = [0u8; $n];
+                a.copy_from_slice(&r[at..at + $n]);
+                (if big { <$t>::from_be_bytes(a) } else { <$t>::from_le_bytes(a) }) as f64
+            }))
+        };
+    }
+    match ty {
+        ScalarType::I8 => out.extend(rows.chunks_exact(stride).map(|r| r[at] as i8 as f64)),
+        ScalarType::U8 => out.extend(rows.chunks_exact(stride).map(|r| r[at] as f64)),
+        ScalarType::I16 => column!(i16, 2),
+        ScalarType::U16 => column!(u16, 2),
+        ScalarType::I32 => column!(i32, 4),
+        ScalarType::U32 => column!(u32, 4),
+        ScalarType::F32 => column!(f32, 4),
+        ScalarType::F64 => column!(f64, 8),
+    }
+}
+
+/// Decodes a run of fixed-size rows column by column.
+fn decode_fixed_rows(
+    part: &[u8],
+    stride: usize,
+    prop_at: &[(usize, ScalarType)],
+    big: bool,
+    layout: &VertexLayout,
+    origin: DVec3,
+) -> Chunk {
+    let rows = part.len() / stride;
+    let mut chunk = Chunk::new(layout, rows);
+    let mut cols: Vec<Vec<f64>> = vec![Vec::with_capacity(rows); 3];
+    for (k, col) in cols.iter_mut().enumerate() {
+        decode_column(part, stride, prop_at[layout.xyz[k]], big, col);
+    }
+    // Rows kept (all unless some coordinate is NaN or infinite).
+    let mut kept: Vec<usize> = Vec::new();
+    for r in 0..rows {
+        let ok = chunk.pts.push(DVec3::new(cols[0][r], cols[1][r], cols[2][r]), origin);
+        if !ok && kept.is_empty() {
+            kept.extend(0..r);
+        } else if ok && !kept.is_empty() {
+            kept.push(r);
+        }
+    }
+    let kept = (chunk.pts.skipped > 0).then_some(kept.as_slice());
+    let mut col = std::mem::take(&mut cols[0]);
+    if let Some(n) = layout.normals {
+        let mut normals = vec![Vec3::ZERO; chunk.pts.points.len()];
+        for k in 0..3 {
+            decode_column(part, stride, prop_at[n[k]], big, &mut col);
+            for_kept(&col, kept, normals.iter_mut(), |v, out| out[k] = v as f32);
+        }
+        chunk.pts.normals = normals;
+    }
+    if let Some((c, scale)) = layout.colors {
+        let mut colors = vec![[0u8; 3]; chunk.pts.points.len()];
+        for k in 0..3 {
+            decode_column(part, stride, prop_at[c[k]], big, &mut col);
+            for_kept(&col, kept, colors.iter_mut(), |v, out| out[k] = color_byte(v, scale));
+        }
+        chunk.pts.colors = colors;
+    }
+    for ((i, _, _), values) in layout.fields.iter().zip(chunk.fields.iter_mut()) {
+        decode_column(part, stride, prop_at[*i], big, &mut col);
+        let n = chunk.pts.points.len();
+        match values {
+            FieldValues::Int(vs) => {
+                vs.resize(n, 0);
+                for_kept(&col, kept, vs.iter_mut(), |v, out| *out = v as i32);
+            }
+            FieldValues::Float(vs) => {
+                vs.resize(n, 0.0);
+                for_kept(&col, kept, vs.iter_mut(), |v, out| *out = v as f32);
+            }
+            FieldValues::Double(vs) => {
+                vs.resize(n, 0.0);
+                for_kept(&col, kept, vs.iter_mut(), |v, out| *out = v);
+            }
+        }
+    }
+    chunk
+}
+
+/// Writes `col[r]` for each kept row `r` (all rows when `kept` is `None`) into the outputs in order.
+#[inline]
+fn for_kept<'a, T: 'a>(col: &[f64], kept: Option<&[usize]>, outs: impl Iterator<Item = &'a mut T>, put: impl Fn(f64, &mut T)) {
+    match kept {
+        None => col.iter().zip(outs).for_each(|(&v, o)| put(v, o)),
+        Some(rows) => rows.iter().zip(outs).for_each(|(&r, o)| put(col[r], o)),
+    }
+}
+
+fn color_byte(v: f64, scale: ColorScale) -> u8 {
+    let v = match scale {
+        ColorScale::Byte => v,
+        ColorScale::Short => v / 257.0,
+        ColorScale::Unit => v * 255.0,
+    };
+    v.round().clamp(0.0, 255.0) as u8
 }
 
 /// Skips one binary element (rows may hold lists); returns the offset after it.

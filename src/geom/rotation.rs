@@ -39,7 +39,10 @@ pub fn orthonormalize(m: DMat3) -> DMat3 {
 
 /// The largest absolute difference between corresponding entries of `a` and `b`.
 pub fn max_abs_diff(a: DMat3, b: DMat3) -> f64 {
-    (a - b).to_cols_array().iter().fold(0.0_f64, |m, v| m.max(v.abs()))
+    (a - b)
+        .to_cols_array()
+        .iter()
+        .fold(0.0_f64, |m, v| m.max(v.abs()))
 }
 
 /// The axis of a rotation (unit), or `None` for the identity (angle below 1e-9 rad).
@@ -57,13 +60,19 @@ pub fn rotation_axis(r: DMat3) -> Option<DVec3> {
     // Near a half-turn: R + I = 2 a aᵀ; take the largest column.
     let s = r + DMat3::IDENTITY;
     let cols = [s.x_axis, s.y_axis, s.z_axis];
-    let best = cols
-        .iter()
-        .copied()
-        .fold(DVec3::ZERO, |b, c| if c.length_squared() > b.length_squared() { c } else { b });
+    let best = cols.iter().copied().fold(DVec3::ZERO, |b, c| {
+        if c.length_squared() > b.length_squared() {
+            c
+        } else {
+            b
+        }
+    });
     let a = best.try_normalize()?;
     // Deterministic sign: first clearly non-zero component positive.
-    let first = [a.x, a.y, a.z].into_iter().find(|c| c.abs() > 1e-9).unwrap_or(1.0);
+    let first = [a.x, a.y, a.z]
+        .into_iter()
+        .find(|c| c.abs() > 1e-9)
+        .unwrap_or(1.0);
     Some(if first < 0.0 { -a } else { a })
 }
 
@@ -76,7 +85,11 @@ mod tests {
     fn angle_of_axis_angle_rotations() {
         for &deg in &[0.0, 1e-6, 0.5, 30.0, 90.0, 179.0, 180.0] {
             let r = rotation_about(DVec3::new(1.0, -2.0, 0.5), f64::to_radians(deg));
-            assert!((rotation_angle_deg(r) - deg).abs() < 1e-9, "{deg}: {}", rotation_angle_deg(r));
+            assert!(
+                (rotation_angle_deg(r) - deg).abs() < 1e-9,
+                "{deg}: {}",
+                rotation_angle_deg(r)
+            );
         }
     }
 

@@ -5,7 +5,9 @@
 //! groups are built about the model-frame axes the parametric blocks use
 //! (see [`tetrahedral_axes`] and `catalog::parametric`).
 
-use super::rotation::{max_abs_diff, orthonormalize, rotation_angle, rotation_angle_deg, rotation_axis};
+use super::rotation::{
+    max_abs_diff, orthonormalize, rotation_angle, rotation_angle_deg, rotation_axis,
+};
 use glam::{DMat3, DVec3};
 use std::f64::consts::{PI, TAU};
 
@@ -43,7 +45,10 @@ pub fn tetrahedral_axes() -> [DVec3; 4] {
 impl SymmetryGroup {
     /// The trivial group {identity} ("none"): no rotation maps the block onto itself.
     pub fn identity() -> Self {
-        SymmetryGroup { name: "none".into(), rotations: vec![DMat3::IDENTITY] }
+        SymmetryGroup {
+            name: "none".into(),
+            rotations: vec![DMat3::IDENTITY],
+        }
     }
 
     /// The cyclic group C_n: rotations by multiples of 360°/n about the model z-axis.
@@ -52,8 +57,13 @@ impl SymmetryGroup {
         if n <= 1 {
             return Self::identity();
         }
-        let rotations = (0..n).map(|k| DMat3::from_rotation_z(TAU * f64::from(k) / f64::from(n))).collect();
-        SymmetryGroup { name: format!("c{n}"), rotations }
+        let rotations = (0..n)
+            .map(|k| DMat3::from_rotation_z(TAU * f64::from(k) / f64::from(n)))
+            .collect();
+        SymmetryGroup {
+            name: format!("c{n}"),
+            rotations,
+        }
     }
 
     /// The dihedral group D_n (order 2n): C_n about z plus n half-turns about axes in the
@@ -66,9 +76,15 @@ impl SymmetryGroup {
         let mut rotations = Self::cyclic(n).rotations;
         for k in 0..n {
             let a = PI * f64::from(k) / f64::from(n);
-            rotations.push(DMat3::from_axis_angle(DVec3::new(a.cos(), a.sin(), 0.0), PI));
+            rotations.push(DMat3::from_axis_angle(
+                DVec3::new(a.cos(), a.sin(), 0.0),
+                PI,
+            ));
         }
-        SymmetryGroup { name: format!("d{n}"), rotations }
+        SymmetryGroup {
+            name: format!("d{n}"),
+            rotations,
+        }
     }
 
     /// D2 (order 4, the Dolos): half-turns about the model x, y and z axes.
@@ -81,20 +97,28 @@ impl SymmetryGroup {
     /// the midpoints of opposite edges. Matches `catalog::parametric::tetrapod`.
     pub fn tetrahedral() -> Self {
         let legs = tetrahedral_axes();
-        let gens = [DMat3::from_axis_angle(legs[0], TAU / 3.0), DMat3::from_axis_angle(legs[1], TAU / 3.0)];
+        let gens = [
+            DMat3::from_axis_angle(legs[0], TAU / 3.0),
+            DMat3::from_axis_angle(legs[1], TAU / 3.0),
+        ];
         Self::closure("tetrahedral", &gens).unwrap_or_else(Self::identity)
     }
 
     /// The rotations of a cube with faces normal to the model axes (order 24).
     pub fn octahedral() -> Self {
-        let gens = [DMat3::from_rotation_z(PI / 2.0), DMat3::from_rotation_x(PI / 2.0)];
+        let gens = [
+            DMat3::from_rotation_z(PI / 2.0),
+            DMat3::from_rotation_x(PI / 2.0),
+        ];
         Self::closure("octahedral", &gens).unwrap_or_else(Self::identity)
     }
 
     /// Parses a catalog name: "none" (also "identity", "c1"), "cN", "dN" (N in 2..=64),
     /// "tetrahedral", "octahedral". Case and surrounding spaces are ignored.
     pub fn from_name(name: &str) -> Result<Self, UnknownSymmetry> {
-        let unknown = || UnknownSymmetry { name: name.to_string() };
+        let unknown = || UnknownSymmetry {
+            name: name.to_string(),
+        };
         let key = name.trim().to_ascii_lowercase();
         match key.as_str() {
             "none" | "identity" | "c1" => return Ok(Self::identity()),
@@ -125,7 +149,10 @@ impl SymmetryGroup {
             next += 1;
             for &g in generators {
                 let p = orthonormalize(e * g);
-                if !rotations.iter().any(|&r| max_abs_diff(r, p) < SAME_ROTATION) {
+                if !rotations
+                    .iter()
+                    .any(|&r| max_abs_diff(r, p) < SAME_ROTATION)
+                {
                     if rotations.len() >= MAX_ORDER {
                         return None;
                     }
@@ -133,7 +160,10 @@ impl SymmetryGroup {
                 }
             }
         }
-        Some(SymmetryGroup { name: name.to_string(), rotations })
+        Some(SymmetryGroup {
+            name: name.to_string(),
+            rotations,
+        })
     }
 
     /// The number of rotations in the group.
@@ -143,20 +173,32 @@ impl SymmetryGroup {
 
     /// Whether `r` is (within 1e-6 per entry) an element of the group.
     pub fn contains(&self, r: DMat3) -> bool {
-        self.rotations.iter().any(|&g| max_abs_diff(g, r) < SAME_ROTATION)
+        self.rotations
+            .iter()
+            .any(|&g| max_abs_diff(g, r) < SAME_ROTATION)
     }
 
     /// The same group with its axes carried by `frame`: elements `frame · g · frameᵀ`.
     pub fn in_frame(&self, frame: DMat3) -> Self {
-        let rotations = self.rotations.iter().map(|&g| orthonormalize(frame * g * frame.transpose())).collect();
-        SymmetryGroup { name: self.name.clone(), rotations }
+        let rotations = self
+            .rotations
+            .iter()
+            .map(|&g| orthonormalize(frame * g * frame.transpose()))
+            .collect();
+        SymmetryGroup {
+            name: self.name.clone(),
+            rotations,
+        }
     }
 
     /// The angle in degrees between two poses of this block type, minimised over the group:
     /// `min_g angle(aᵀ · b · g)`. Symmetric equivalents (`b = a · g`) have distance 0.
     pub fn rotation_distance_deg(&self, a: DMat3, b: DMat3) -> f64 {
         let rel = a.transpose() * b;
-        self.rotations.iter().map(|&g| rotation_angle_deg(rel * g)).fold(f64::INFINITY, f64::min)
+        self.rotations
+            .iter()
+            .map(|&g| rotation_angle_deg(rel * g))
+            .fold(f64::INFINITY, f64::min)
     }
 
     /// A deterministic representative of the poses `world_from_block · g`: the one closest to
@@ -168,7 +210,9 @@ impl SymmetryGroup {
         for &g in &self.rotations {
             let c = world_from_block * g;
             let key = c.x_axis.x + c.y_axis.y + c.z_axis.z;
-            if key > best_key + 1e-9 || ((key - best_key).abs() <= 1e-9 && lexicographically_greater(c, best)) {
+            if key > best_key + 1e-9
+                || ((key - best_key).abs() <= 1e-9 && lexicographically_greater(c, best))
+            {
                 best = c;
                 best_key = best_key.max(key);
             }
@@ -181,14 +225,16 @@ impl SymmetryGroup {
     pub fn axes(&self) -> Vec<(DVec3, u32)> {
         let mut out: Vec<(DVec3, u32)> = Vec::new();
         for &g in &self.rotations {
-            let Some(axis) = rotation_axis(g) else { continue };
+            let Some(axis) = rotation_axis(g) else {
+                continue;
+            };
             let n = (TAU / rotation_angle(g)).round().max(2.0) as u32;
             match out.iter_mut().find(|(a, _)| a.dot(axis).abs() > 1.0 - 1e-6) {
                 Some(entry) => entry.1 = entry.1.max(n),
                 None => out.push((axis, n)),
             }
         }
-        out.sort_by(|a, b| b.1.cmp(&a.1));
+        out.sort_by_key(|a| std::cmp::Reverse(a.1));
         out
     }
 }
@@ -247,7 +293,11 @@ mod tests {
     #[test]
     fn groups_are_closed_and_contain_identity() {
         for g in all_groups() {
-            assert!(max_abs_diff(g.rotations[0], DMat3::IDENTITY) < 1e-12, "{}", g.name);
+            assert!(
+                max_abs_diff(g.rotations[0], DMat3::IDENTITY) < 1e-12,
+                "{}",
+                g.name
+            );
             for &a in &g.rotations {
                 assert!((a.determinant() - 1.0).abs() < 1e-9, "{}", g.name);
                 assert!(g.contains(a.transpose()), "{}: inverse missing", g.name);
@@ -306,10 +356,22 @@ mod tests {
         for g in all_groups() {
             for &a in &poses() {
                 let c = g.canonical(a);
-                assert!(max_abs_diff(g.canonical(c), c) < 1e-9, "{}: not idempotent", g.name);
-                assert!(g.rotation_distance_deg(a, c) < 1e-6, "{}: not equivalent", g.name);
+                assert!(
+                    max_abs_diff(g.canonical(c), c) < 1e-9,
+                    "{}: not idempotent",
+                    g.name
+                );
+                assert!(
+                    g.rotation_distance_deg(a, c) < 1e-6,
+                    "{}: not equivalent",
+                    g.name
+                );
                 for &s in &g.rotations {
-                    assert!(max_abs_diff(g.canonical(a * s), c) < 1e-9, "{}: not invariant", g.name);
+                    assert!(
+                        max_abs_diff(g.canonical(a * s), c) < 1e-9,
+                        "{}: not invariant",
+                        g.name
+                    );
                 }
             }
         }
@@ -317,7 +379,17 @@ mod tests {
 
     #[test]
     fn names_round_trip() {
-        for name in ["none", "tetrahedral", "d2", "c2", "c3", "c4", "d3", "d4", "octahedral"] {
+        for name in [
+            "none",
+            "tetrahedral",
+            "d2",
+            "c2",
+            "c3",
+            "c4",
+            "d3",
+            "d4",
+            "octahedral",
+        ] {
             let g = SymmetryGroup::from_name(name).unwrap();
             assert_eq!(g.name, name);
         }

@@ -21,7 +21,9 @@ pub enum MeshDefect {
         vertices: usize,
     },
     /// Triangles with a repeated corner or (almost) zero area.
-    #[error("{count} degenerate triangles (repeated corner or zero area), the first is triangle {first}")]
+    #[error(
+        "{count} degenerate triangles (repeated corner or zero area), the first is triangle {first}"
+    )]
     Degenerate {
         /// How many.
         count: usize,
@@ -41,7 +43,9 @@ pub enum MeshDefect {
         count: usize,
     },
     /// Edges whose two triangles run the same way: normals flip across them.
-    #[error("inconsistent orientation: {count} edges where neighbouring triangles face opposite ways")]
+    #[error(
+        "inconsistent orientation: {count} edges where neighbouring triangles face opposite ways"
+    )]
     InconsistentOrientation {
         /// How many.
         count: usize,
@@ -54,7 +58,11 @@ impl TriMesh {
         let n = self.vertices.len();
         for (t, tri) in self.triangles.iter().enumerate() {
             if let Some(&index) = tri.iter().find(|&&i| i as usize >= n) {
-                return Err(MeshDefect::IndexOutOfRange { triangle: t, index, vertices: n });
+                return Err(MeshDefect::IndexOutOfRange {
+                    triangle: t,
+                    index,
+                    vertices: n,
+                });
             }
         }
         Ok(())
@@ -70,7 +78,8 @@ impl TriMesh {
         self.check_indices()?;
         self.check_degenerate()?;
         // Directed edge -> number of triangles using it in that direction.
-        let mut directed: HashMap<(u32, u32), u32> = HashMap::with_capacity(self.triangles.len() * 3);
+        let mut directed: HashMap<(u32, u32), u32> =
+            HashMap::with_capacity(self.triangles.len() * 3);
         for t in &self.triangles {
             for k in 0..3 {
                 *directed.entry((t[k], t[(k + 1) % 3])).or_insert(0) += 1;
@@ -92,7 +101,9 @@ impl TriMesh {
         if boundary > 0 {
             Err(MeshDefect::BoundaryEdges { count: boundary })
         } else if non_manifold > 0 {
-            Err(MeshDefect::NonManifoldEdges { count: non_manifold })
+            Err(MeshDefect::NonManifoldEdges {
+                count: non_manifold,
+            })
         } else if flipped > 0 {
             Err(MeshDefect::InconsistentOrientation { count: flipped })
         } else {
@@ -106,7 +117,9 @@ impl TriMesh {
     }
 
     fn check_degenerate(&self) -> Result<(), MeshDefect> {
-        let Some((lo, hi)) = self.bounds() else { return Ok(()) };
+        let Some((lo, hi)) = self.bounds() else {
+            return Ok(());
+        };
         let scale = f64::from((hi - lo).length()).max(f64::MIN_POSITIVE);
         let min_double_area = 1e-12 * scale * scale;
         let mut count = 0;
@@ -140,24 +153,42 @@ mod tests {
     fn missing_triangle_gives_boundary_edges() {
         let mut m = cube();
         m.triangles.pop();
-        assert_eq!(m.check_watertight(), Err(MeshDefect::BoundaryEdges { count: 3 }));
+        assert_eq!(
+            m.check_watertight(),
+            Err(MeshDefect::BoundaryEdges { count: 3 })
+        );
     }
 
     #[test]
     fn flipped_triangle_is_inconsistent() {
         let mut m = cube();
         m.triangles[0].swap(1, 2);
-        assert!(matches!(m.check_watertight(), Err(MeshDefect::InconsistentOrientation { .. })));
+        assert!(matches!(
+            m.check_watertight(),
+            Err(MeshDefect::InconsistentOrientation { .. })
+        ));
     }
 
     #[test]
     fn degenerate_and_bad_index() {
         let mut m = cube();
         m.triangles.push([0, 0, 1]);
-        assert!(matches!(m.check_watertight(), Err(MeshDefect::Degenerate { count: 1, first: 12 })));
+        assert!(matches!(
+            m.check_watertight(),
+            Err(MeshDefect::Degenerate {
+                count: 1,
+                first: 12
+            })
+        ));
         let mut m = cube();
         m.triangles[3][1] = 99;
-        assert!(matches!(m.check_watertight(), Err(MeshDefect::IndexOutOfRange { index: 99, .. })));
-        assert_eq!(TriMesh::default().check_watertight(), Err(MeshDefect::Empty));
+        assert!(matches!(
+            m.check_watertight(),
+            Err(MeshDefect::IndexOutOfRange { index: 99, .. })
+        ));
+        assert_eq!(
+            TriMesh::default().check_watertight(),
+            Err(MeshDefect::Empty)
+        );
     }
 }

@@ -4,12 +4,12 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum MeshError {
     /// The operating system refused to open, read or write the file.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {error}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// The underlying error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The content is malformed; `place` says where ("line 12", "byte 84", "face 7", "header").
     #[error("{}: {place}: {message}", path.display())]
@@ -36,11 +36,22 @@ pub enum MeshError {
 }
 
 impl MeshError {
-    pub(crate) fn io(path: &Path, source: std::io::Error) -> MeshError {
-        MeshError::Io { path: path.to_path_buf(), source }
+    pub(crate) fn io(path: &Path, error: std::io::Error) -> MeshError {
+        MeshError::Io {
+            path: path.to_path_buf(),
+            error,
+        }
     }
 
-    pub(crate) fn parse(path: &Path, place: impl Into<String>, message: impl Into<String>) -> MeshError {
-        MeshError::Parse { path: path.to_path_buf(), place: place.into(), message: message.into() }
+    pub(crate) fn parse(
+        path: &Path,
+        place: impl Into<String>,
+        message: impl Into<String>,
+    ) -> MeshError {
+        MeshError::Parse {
+            path: path.to_path_buf(),
+            place: place.into(),
+            message: message.into(),
+        }
     }
 }

@@ -54,7 +54,10 @@ impl MeshFormat {
 /// Reads a mesh file, choosing the reader by extension (.ply, .obj, .stl). Coordinates are
 /// taken as they are; scale them with [`TriMesh::scaled`] when the file is not in metres.
 pub fn read_mesh(path: &Path) -> Result<TriMesh, MeshError> {
-    let bytes = std::fs::read(path).map_err(|source| MeshError::Io { path: path.to_path_buf(), source })?;
+    let bytes = std::fs::read(path).map_err(|error| MeshError::Io {
+        path: path.to_path_buf(),
+        error,
+    })?;
     read_mesh_bytes(path, &bytes)
 }
 
@@ -64,14 +67,17 @@ pub fn read_mesh_bytes(path: &Path, bytes: &[u8]) -> Result<TriMesh, MeshError> 
         Some(MeshFormat::Ply) => read_ply_bytes(path, bytes),
         Some(MeshFormat::Obj) => read_obj_bytes(path, bytes),
         Some(MeshFormat::Stl) => read_stl_bytes(path, bytes),
-        None => Err(MeshError::UnknownFormat { path: path.to_path_buf() }),
+        None => Err(MeshError::UnknownFormat {
+            path: path.to_path_buf(),
+        }),
     }
 }
 
 impl TriMesh {
-    /// The three corners of triangle `t` in f64. Indices must be valid (see [`Self::check_indices`]).
+    /// The three corners of triangle `t` in f64; an out-of-range index (see
+    /// [`Self::check_indices`]) reads as the origin rather than panicking.
     fn corners(&self, t: &[u32; 3]) -> [DVec3; 3] {
-        t.map(|i| self.vertices[i as usize].as_dvec3())
+        t.map(|i| self.vertices.get(i as usize).map_or(DVec3::ZERO, |v| v.as_dvec3()))
     }
 
     /// The mesh with every vertex multiplied by `factor` (e.g. 0.001 for millimetres).
@@ -154,7 +160,11 @@ impl TriMesh {
     /// Axis-aligned bounds (min, max) of the vertices; `None` for an empty mesh.
     pub fn bounds(&self) -> Option<(Vec3, Vec3)> {
         let first = *self.vertices.first()?;
-        Some(self.vertices.iter().fold((first, first), |(lo, hi), &v| (lo.min(v), hi.max(v))))
+        Some(
+            self.vertices
+                .iter()
+                .fold((first, first), |(lo, hi), &v| (lo.min(v), hi.max(v))),
+        )
     }
 
     /// Height in metres: the extent along the model z-axis. For the parametric tetrapod
@@ -165,8 +175,9 @@ impl TriMesh {
         self.bounds().map_or(0.0, |(lo, hi)| f64::from(hi.z - lo.z))
     }
 
-    /// Diameter in metres: the largest distance between two vertices (exact, by a
-    /// branch-and-bound search around the vertex mean, fast for block meshes).
+    /// Diameter in metres: the largest distance between two vertices. Exact, by a
+    /// branch-and-bound search around the vertex mean: block meshes (tips, corners) prune
+    /// to a small fraction of the pairs; a sphere-like mesh degrades to all n² pairs.
     pub fn diameter(&self) -> f64 {
         let n = self.vertices.len();
         if n < 2 {
@@ -174,7 +185,11 @@ impl TriMesh {
         }
         let pts: Vec<DVec3> = self.vertices.iter().map(|v| v.as_dvec3()).collect();
         let mean = pts.iter().sum::<DVec3>() / n as f64;
-        let mut order: Vec<(f64, usize)> = pts.iter().enumerate().map(|(i, p)| (p.distance(mean), i)).collect();
+        let mut order: Vec<(f64, usize)> = pts
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (p.distance(mean), i))
+            .collect();
         order.sort_by(|a, b| b.0.total_cmp(&a.0));
         let mut best = 0.0_f64;
         for (k, &(ri, i)) in order.iter().enumerate() {
@@ -208,14 +223,30 @@ fn finite_vertex(path: &Path, place: String, p: [f64; 3]) -> Result<Vec3, MeshEr
     if p.iter().all(|c| c.is_finite() && c.abs() < 1e30) {
         Ok(Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32))
     } else {
-        Err(MeshError::parse(path, place, format!("non-finite vertex coordinate {p:?}")))
+        Err(MeshError::parse(
+            path,
+            place,
+            format!("non-finite vertex coordinate {p:?}"),
+        ))
     }
 }
 
 /// Fan-triangulates a polygon (already range-checked indices) into `out`.
-fn fan(path: &Path, place: String, polygon: &[u32], out: &mut Vec<[u32; 3]>) -> Result<(), MeshError> {
+fn fan(
+    path: &Path,
+    place: String,
+    polygon: &[u32],
+    out: &mut Vec<[u32; 3]>,
+) -> Result<(), MeshError> {
     if polygon.len() < 3 {
-        return Err(MeshError::parse(path, place, format!("a face needs 3 or more vertices, this one has {}", polygon.len())));
+        return Err(MeshError::parse(
+            path,
+            place,
+            format!(
+                "a face needs 3 or more vertices, this one has {}",
+                polygon.len()
+            ),
+        ));
     }
     for k in 1..polygon.len() - 1 {
         out.push([polygon[0], polygon[k], polygon[k + 1]]);
@@ -240,8 +271,14 @@ pub(crate) mod tests {
             [0, 4, 6, 2], // x = 0
             [1, 3, 7, 5], // x = 1
         ];
-        let triangles = quads.iter().flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]).collect();
-        TriMesh { vertices, triangles }
+        let triangles = quads
+            .iter()
+            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+            .collect();
+        TriMesh {
+            vertices,
+            triangles,
+        }
     }
 
     #[test]

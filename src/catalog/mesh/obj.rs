@@ -15,7 +15,11 @@ pub fn read_obj(path: &Path) -> Result<TriMesh, MeshError> {
 /// Reads an OBJ mesh from bytes; `path` names the file in errors (with line numbers).
 pub fn read_obj_bytes(path: &Path, bytes: &[u8]) -> Result<TriMesh, MeshError> {
     let text = std::str::from_utf8(bytes).map_err(|e| {
-        let line = bytes[..e.valid_up_to()].iter().filter(|&&b| b == b'\n').count() + 1;
+        let line = bytes[..e.valid_up_to()]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count()
+            + 1;
         MeshError::parse(path, format!("line {line}"), "not UTF-8 text")
     })?;
     let mut vertices = Vec::new();
@@ -30,10 +34,12 @@ pub fn read_obj_bytes(path: &Path, bytes: &[u8]) -> Result<TriMesh, MeshError> {
             Some("v") => {
                 let mut p = [0.0_f64; 3];
                 for slot in &mut p {
-                    let word = words.next().ok_or_else(|| MeshError::parse(path, place(), "`v` needs x y z"))?;
-                    *slot = word
-                        .parse()
-                        .map_err(|_| MeshError::parse(path, place(), format!("bad coordinate {word:?}")))?;
+                    let word = words
+                        .next()
+                        .ok_or_else(|| MeshError::parse(path, place(), "`v` needs x y z"))?;
+                    *slot = word.parse().map_err(|_| {
+                        MeshError::parse(path, place(), format!("bad coordinate {word:?}"))
+                    })?;
                 }
                 vertices.push(super::finite_vertex(path, place(), p)?);
             }
@@ -41,11 +47,17 @@ pub fn read_obj_bytes(path: &Path, bytes: &[u8]) -> Result<TriMesh, MeshError> {
                 let mut polygon = Vec::new();
                 for word in words {
                     let first = word.split('/').next().unwrap_or("");
-                    let i: i64 = first
-                        .parse()
-                        .map_err(|_| MeshError::parse(path, place(), format!("bad vertex reference {word:?}")))?;
+                    let i: i64 = first.parse().map_err(|_| {
+                        MeshError::parse(path, place(), format!("bad vertex reference {word:?}"))
+                    })?;
                     let absolute = match i {
-                        0 => return Err(MeshError::parse(path, place(), "vertex index 0 (OBJ counts from 1)")),
+                        0 => {
+                            return Err(MeshError::parse(
+                                path,
+                                place(),
+                                "vertex index 0 (OBJ counts from 1)",
+                            ));
+                        }
                         i if i < 0 => vertices.len() as i64 + i,
                         i => i - 1,
                     };
@@ -64,7 +76,11 @@ pub fn read_obj_bytes(path: &Path, bytes: &[u8]) -> Result<TriMesh, MeshError> {
                 return Err(MeshError::parse(
                     path,
                     format!("line {line_no}"),
-                    format!("face refers to vertex {} but the file has {} vertices", i + 1, vertices.len()),
+                    format!(
+                        "face refers to vertex {} but the file has {} vertices",
+                        i + 1,
+                        vertices.len()
+                    ),
                 ));
             }
             checked.push(i as u32);
@@ -72,9 +88,14 @@ pub fn read_obj_bytes(path: &Path, bytes: &[u8]) -> Result<TriMesh, MeshError> {
         super::fan(path, format!("line {line_no}"), &checked, &mut triangles)?;
     }
     if triangles.is_empty() {
-        return Err(MeshError::Empty { path: path.to_path_buf() });
+        return Err(MeshError::Empty {
+            path: path.to_path_buf(),
+        });
     }
-    Ok(TriMesh { vertices, triangles })
+    Ok(TriMesh {
+        vertices,
+        triangles,
+    })
 }
 
 /// Writes `mesh` as OBJ text (`v` and 1-based `f` lines), atomically.
@@ -116,10 +137,14 @@ mod tests {
     #[test]
     fn garbled_line_has_its_number() {
         let text = "v 0 0 0\nv 1 0 0\nv 1 zz 0\nf 1 2 3\n";
-        let e = read_obj_bytes(Path::new("g.obj"), text.as_bytes()).unwrap_err().to_string();
+        let e = read_obj_bytes(Path::new("g.obj"), text.as_bytes())
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("g.obj") && e.contains("line 3"), "{e}");
         let text = "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 9\n";
-        let e = read_obj_bytes(Path::new("g.obj"), text.as_bytes()).unwrap_err().to_string();
+        let e = read_obj_bytes(Path::new("g.obj"), text.as_bytes())
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("line 4") && e.contains("vertex 9"), "{e}");
     }
 }

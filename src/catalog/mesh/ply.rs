@@ -29,7 +29,11 @@ pub fn read_ply_bytes(path: &Path, bytes: &[u8]) -> Result<TriMesh, MeshError> {
         let mut p = [0.0_f64; 3];
         for (slot, key) in p.iter_mut().zip(["x", "y", "z"]) {
             *slot = row.get(key).and_then(scalar).ok_or_else(|| {
-                MeshError::parse(path, format!("vertex {i}"), format!("missing or non-scalar property `{key}`"))
+                MeshError::parse(
+                    path,
+                    format!("vertex {i}"),
+                    format!("missing or non-scalar property `{key}`"),
+                )
             })?;
         }
         vertices.push(super::finite_vertex(path, format!("vertex {i}"), p)?);
@@ -44,16 +48,22 @@ pub fn read_ply_bytes(path: &Path, bytes: &[u8]) -> Result<TriMesh, MeshError> {
         let list = row
             .get("vertex_indices")
             .or_else(|| row.get("vertex_index"))
-            .ok_or_else(|| MeshError::parse(path, place(), "no `vertex_indices` or `vertex_index` list"))?;
-        let indices = index_list(list)
-            .ok_or_else(|| MeshError::parse(path, place(), "vertex index list is not a list of integers"))?;
+            .ok_or_else(|| {
+                MeshError::parse(path, place(), "no `vertex_indices` or `vertex_index` list")
+            })?;
+        let indices = index_list(list).ok_or_else(|| {
+            MeshError::parse(path, place(), "vertex index list is not a list of integers")
+        })?;
         let mut polygon = Vec::with_capacity(indices.len());
         for v in indices {
             if v < 0 || v >= vertices.len() as i64 {
                 return Err(MeshError::parse(
                     path,
                     place(),
-                    format!("vertex index {v} out of range (the file has {} vertices)", vertices.len()),
+                    format!(
+                        "vertex index {v} out of range (the file has {} vertices)",
+                        vertices.len()
+                    ),
                 ));
             }
             polygon.push(v as u32);
@@ -61,9 +71,14 @@ pub fn read_ply_bytes(path: &Path, bytes: &[u8]) -> Result<TriMesh, MeshError> {
         super::fan(path, place(), &polygon, &mut triangles)?;
     }
     if triangles.is_empty() {
-        return Err(MeshError::Empty { path: path.to_path_buf() });
+        return Err(MeshError::Empty {
+            path: path.to_path_buf(),
+        });
     }
-    Ok(TriMesh { vertices, triangles })
+    Ok(TriMesh {
+        vertices,
+        triangles,
+    })
 }
 
 fn scalar(p: &Property) -> Option<f64> {
@@ -148,13 +163,20 @@ mod tests {
         let text = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n\
                     property float z\nelement face 1\nproperty list uchar int vertex_indices\n\
                     end_header\n0 0 0\n1 0 0\n1 1 0\n3 0 1 7\n";
-        let e = read_ply_bytes(Path::new("bad.ply"), text.as_bytes()).unwrap_err().to_string();
-        assert!(e.contains("bad.ply") && e.contains("face 0") && e.contains("7"), "{e}");
+        let e = read_ply_bytes(Path::new("bad.ply"), text.as_bytes())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("bad.ply") && e.contains("face 0") && e.contains("7"),
+            "{e}"
+        );
     }
 
     #[test]
     fn garbage_is_an_error() {
-        let e = read_ply_bytes(Path::new("g.ply"), b"not a ply").unwrap_err().to_string();
+        let e = read_ply_bytes(Path::new("g.ply"), b"not a ply")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("g.ply"), "{e}");
     }
 }

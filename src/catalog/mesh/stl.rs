@@ -20,7 +20,8 @@ pub fn read_stl(path: &Path) -> Result<TriMesh, MeshError> {
 /// and otherwise binary (and then reported as truncated if too short).
 pub fn read_stl_bytes(path: &Path, bytes: &[u8]) -> Result<TriMesh, MeshError> {
     let declared = binary_count(bytes);
-    let exact_binary = declared.is_some_and(|n| HEADER as u64 + RECORD as u64 * n as u64 == bytes.len() as u64);
+    let exact_binary =
+        declared.is_some_and(|n| HEADER as u64 + RECORD as u64 * n as u64 == bytes.len() as u64);
     let looks_ascii = bytes.trim_ascii_start().starts_with(b"solid");
     let mut welder = Welder::default();
     if !exact_binary && looks_ascii {
@@ -29,9 +30,14 @@ pub fn read_stl_bytes(path: &Path, bytes: &[u8]) -> Result<TriMesh, MeshError> {
         read_binary(path, bytes, &mut welder)?;
     }
     if welder.triangles.is_empty() {
-        return Err(MeshError::Empty { path: path.to_path_buf() });
+        return Err(MeshError::Empty {
+            path: path.to_path_buf(),
+        });
     }
-    Ok(TriMesh { vertices: welder.vertices, triangles: welder.triangles })
+    Ok(TriMesh {
+        vertices: welder.vertices,
+        triangles: welder.triangles,
+    })
 }
 
 fn binary_count(bytes: &[u8]) -> Option<u32> {
@@ -44,7 +50,10 @@ fn read_binary(path: &Path, bytes: &[u8], welder: &mut Welder) -> Result<(), Mes
         return Err(MeshError::parse(
             path,
             "header",
-            format!("truncated: {} bytes, shorter than the 84-byte binary STL header", bytes.len()),
+            format!(
+                "truncated: {} bytes, shorter than the 84-byte binary STL header",
+                bytes.len()
+            ),
         ));
     };
     let needed = HEADER as u64 + RECORD as u64 * u64::from(count);
@@ -52,10 +61,17 @@ fn read_binary(path: &Path, bytes: &[u8], welder: &mut Welder) -> Result<(), Mes
         return Err(MeshError::parse(
             path,
             format!("byte {}", bytes.len()),
-            format!("truncated: the header announces {count} triangles ({needed} bytes) but the file has {} bytes", bytes.len()),
+            format!(
+                "truncated: the header announces {count} triangles ({needed} bytes) but the file has {} bytes",
+                bytes.len()
+            ),
         ));
     }
-    for (t, record) in bytes[HEADER..].chunks_exact(RECORD).take(count as usize).enumerate() {
+    for (t, record) in bytes[HEADER..]
+        .chunks_exact(RECORD)
+        .take(count as usize)
+        .enumerate()
+    {
         let mut corners = [[0.0_f64; 3]; 3];
         for (k, corner) in corners.iter_mut().enumerate() {
             for (c, slot) in corner.iter_mut().enumerate() {
@@ -71,7 +87,8 @@ fn read_binary(path: &Path, bytes: &[u8], welder: &mut Welder) -> Result<(), Mes
 }
 
 fn read_ascii(path: &Path, bytes: &[u8], welder: &mut Welder) -> Result<(), MeshError> {
-    let text = std::str::from_utf8(bytes).map_err(|_| MeshError::parse(path, "ascii STL", "not UTF-8 text"))?;
+    let text = std::str::from_utf8(bytes)
+        .map_err(|_| MeshError::parse(path, "ascii STL", "not UTF-8 text"))?;
     let mut corners: Vec<[f64; 3]> = Vec::with_capacity(3);
     for (number, raw) in text.lines().enumerate() {
         let place = || format!("line {}", number + 1);
@@ -80,10 +97,12 @@ fn read_ascii(path: &Path, bytes: &[u8], welder: &mut Welder) -> Result<(), Mesh
             Some("vertex") => {
                 let mut p = [0.0_f64; 3];
                 for slot in &mut p {
-                    let word = words.next().ok_or_else(|| MeshError::parse(path, place(), "`vertex` needs x y z"))?;
-                    *slot = word
-                        .parse()
-                        .map_err(|_| MeshError::parse(path, place(), format!("bad coordinate {word:?}")))?;
+                    let word = words
+                        .next()
+                        .ok_or_else(|| MeshError::parse(path, place(), "`vertex` needs x y z"))?;
+                    *slot = word.parse().map_err(|_| {
+                        MeshError::parse(path, place(), format!("bad coordinate {word:?}"))
+                    })?;
                 }
                 corners.push(p);
             }
@@ -102,7 +121,11 @@ fn read_ascii(path: &Path, bytes: &[u8], welder: &mut Welder) -> Result<(), Mesh
         }
     }
     if !corners.is_empty() {
-        return Err(MeshError::parse(path, "end of file", "truncated: the last facet has no `endfacet`"));
+        return Err(MeshError::parse(
+            path,
+            "end of file",
+            "truncated: the last facet has no `endfacet`",
+        ));
     }
     Ok(())
 }
@@ -116,7 +139,12 @@ struct Welder {
 }
 
 impl Welder {
-    fn triangle(&mut self, path: &Path, place: String, corners: [[f64; 3]; 3]) -> Result<(), MeshError> {
+    fn triangle(
+        &mut self,
+        path: &Path,
+        place: String,
+        corners: [[f64; 3]; 3],
+    ) -> Result<(), MeshError> {
         let mut tri = [0u32; 3];
         for (slot, p) in tri.iter_mut().zip(corners) {
             let v = super::finite_vertex(path, place.clone(), p)? + Vec3::ZERO; // -0.0 → 0.0
@@ -165,7 +193,13 @@ mod tests {
     fn binary_with_solid_in_header_is_binary() {
         let mut b = binary(&cube());
         b[..5].copy_from_slice(b"solid");
-        assert_eq!(read_stl_bytes(Path::new("c.stl"), &b).unwrap().triangles.len(), 12);
+        assert_eq!(
+            read_stl_bytes(Path::new("c.stl"), &b)
+                .unwrap()
+                .triangles
+                .len(),
+            12
+        );
     }
 
     #[test]
@@ -184,16 +218,22 @@ mod tests {
         let m = read_stl_bytes(Path::new("c.stl"), text.as_bytes()).unwrap();
         assert!(m.watertight());
         let bad = text.replacen("vertex 0 0 0", "vertex 0 x 0", 1);
-        let e = read_stl_bytes(Path::new("c.stl"), bad.as_bytes()).unwrap_err().to_string();
+        let e = read_stl_bytes(Path::new("c.stl"), bad.as_bytes())
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("line "), "{e}");
     }
 
     #[test]
     fn truncated_binary() {
         let b = binary(&cube());
-        let e = read_stl_bytes(Path::new("t.stl"), &b[..b.len() - 30]).unwrap_err().to_string();
+        let e = read_stl_bytes(Path::new("t.stl"), &b[..b.len() - 30])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("t.stl") && e.contains("truncated"), "{e}");
-        let e = read_stl_bytes(Path::new("t.stl"), &b[..40]).unwrap_err().to_string();
+        let e = read_stl_bytes(Path::new("t.stl"), &b[..40])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("truncated"), "{e}");
     }
 }

@@ -2,13 +2,14 @@
 //! perpendicular to each other and to the shank; rotation group D2 (order 4).
 //!
 //! # Proportions
-//! The Dolos (Merrifield, East London, 1963) is sized by its overall length C; its
-//! "waist ratio" (shank thickness / C) is usually 0.32 to 0.33 (Shore Protection Manual,
-//! 1984, ch. 7; Zwamborn 1978), and the flukes are as long as the block. The real unit has
-//! octagonal, tapering members and a volume of about 0.16 C³. This simplified block uses
-//! round members of one radius r = waist·C/2 (shank and flukes), flukes of length C, and
-//! the shank between the fluke axes, so its overall length along the shank is C as well;
-//! its volume is about 0.19 C³ (rounder, untapered flukes). Use a CAD mesh for a real Dolos.
+//! The Dolos (E. M. Merrifield, East London, South Africa, 1963) is sized by its overall
+//! length C; its "waist ratio" (shank thickness / C) is usually about 0.32, and the
+//! flukes are as long as the block. The real unit has octagonal, tapering members and a
+//! volume of about 0.16 C³ (Shore Protection Manual, 1984, ch. 7; both figures quoted from
+//! memory of that manual, not re-read). This simplified block uses round members of one
+//! radius r = waist·C/2 (shank and flukes), flukes of length C, and the shank between the
+//! fluke axes, so its overall length along the shank is C as well; its volume is 0.19 C³
+//! (untapered flukes). Use a CAD mesh for a real Dolos.
 //!
 //! # Frame
 //! Origin at the centre (the volume centroid), shank along z, fluke A at z = +h along
@@ -18,12 +19,12 @@
 //!
 //! # Watertight construction
 //! Where the shank (radius r) ends on a fluke's axis, two cylinders of equal radius meet
-//! at right angles: their intersection is the planar curve (r cos θ, r sin θ, r |cos θ|) in
-//! the fluke's frame. That curve is sampled once per fluke (the "hole" vertices) at the
-//! angles both cylinders use (multiples of 15°), and both the fluke's side (split around
-//! the hole) and the shank's side are stitched to those shared vertices.
+//! at right angles: they intersect in the curve (r cos θ, r sin θ, r |cos θ|) of the
+//! fluke's frame (two half-ellipses). That curve is sampled once per fluke (the "hole"
+//! vertices) at the angles both cylinders use (multiples of 15°), and both the fluke's
+//! side (split around the hole) and the shank's side are stitched to those shared vertices.
 
-use super::{z_extent, Builder};
+use super::{Builder, z_extent};
 use crate::catalog::TriMesh;
 use glam::{DMat3, DVec3};
 use std::f64::consts::{FRAC_1_SQRT_2, PI};
@@ -66,7 +67,11 @@ pub fn dolos_with(height: f64, p: &DolosProportions) -> TriMesh {
     let h = 0.5 * length - r;
     let mut b = Builder::default();
 
-    let a_frame = DMat3::from_cols(DVec3::new(FRAC_1_SQRT_2, FRAC_1_SQRT_2, 0.0), DVec3::new(FRAC_1_SQRT_2, -FRAC_1_SQRT_2, 0.0), -DVec3::Z);
+    let a_frame = DMat3::from_cols(
+        DVec3::new(FRAC_1_SQRT_2, FRAC_1_SQRT_2, 0.0),
+        DVec3::new(FRAC_1_SQRT_2, -FRAC_1_SQRT_2, 0.0),
+        -DVec3::Z,
+    );
     let half_turn_x = DMat3::from_rotation_x(PI);
     let b_frame = half_turn_x * a_frame;
     let flukes = [
@@ -105,9 +110,19 @@ pub fn dolos_with(height: f64, p: &DolosProportions) -> TriMesh {
                 b.zip(&f.right[k], &f.right[n]);
             }
         }
-        let first = |k: usize| if f.full[k].is_empty() { f.left[k][0].0 } else { f.full[k][0].0 };
+        let first = |k: usize| {
+            if f.full[k].is_empty() {
+                f.left[k][0].0
+            } else {
+                f.full[k][0].0
+            }
+        };
         let last = |k: usize| {
-            let line = if f.full[k].is_empty() { &f.right[k] } else { &f.full[k] };
+            let line = if f.full[k].is_empty() {
+                &f.right[k]
+            } else {
+                &f.full[k]
+            };
             line[line.len() - 1].0
         };
         let near: Vec<u32> = (0..STEPS).map(first).collect();
@@ -127,8 +142,21 @@ fn step_angle(k: usize) -> f64 {
 fn build_fluke(b: &mut Builder, centre: DVec3, frame: DMat3, r: f64, length: f64) -> Fluke {
     let (ex, ey, ez) = (frame.x_axis, frame.y_axis, frame.z_axis);
     let point = |x: f64, alpha: f64| centre + x * ex + r * (alpha.sin() * ey + alpha.cos() * ez);
-    let stations = [-0.5 * length, -0.25 * length, 0.0, 0.25 * length, 0.5 * length];
-    let mut f = Fluke { centre, ex, ey, left: vec![], right: vec![], full: vec![] };
+    let stations = [
+        -0.5 * length,
+        -0.25 * length,
+        0.0,
+        0.25 * length,
+        0.5 * length,
+    ];
+    let mut f = Fluke {
+        centre,
+        ex,
+        ey,
+        left: vec![],
+        right: vec![],
+        full: vec![],
+    };
     for k in 0..STEPS {
         let alpha = step_angle(k);
         let c = alpha.cos();
@@ -168,7 +196,13 @@ fn hole_vertex(f: &Fluke, d: DVec3) -> u32 {
     // On the fluke: sin α = sin θ, cos α = |cos θ|; the side of the hole is the sign of cos θ.
     let alpha = s.atan2(c.abs());
     let k = ((alpha / step_angle(1)).round() as i64).rem_euclid(STEPS as i64) as usize;
-    let line_end = |line: &Vec<(u32, f64)>, last: bool| if last { line[line.len() - 1].0 } else { line[0].0 };
+    let line_end = |line: &Vec<(u32, f64)>, last: bool| {
+        if last {
+            line[line.len() - 1].0
+        } else {
+            line[0].0
+        }
+    };
     if c.abs() < 1e-9 {
         f.full[k][2].0
     } else if c > 0.0 {
@@ -204,11 +238,15 @@ mod tests {
         for v in &m.vertices {
             let on_shank = ((v.x * v.x + v.y * v.y).sqrt() - r).abs() < 1e-5;
             let mut on_fluke = false;
-            for (zc, ax) in [(0.34_f32, glam::Vec3::new(1.0, 1.0, 0.0)), (-0.34, glam::Vec3::new(1.0, -1.0, 0.0))] {
+            for (zc, ax) in [
+                (0.34_f32, glam::Vec3::new(1.0, 1.0, 0.0)),
+                (-0.34, glam::Vec3::new(1.0, -1.0, 0.0)),
+            ] {
                 let rel = *v - glam::Vec3::new(0.0, 0.0, zc);
                 let along = rel.dot(ax.normalize());
                 let radial = (rel - along * ax.normalize()).length();
-                on_fluke |= (radial - r).abs() < 1e-5 || ((along.abs() - 0.5).abs() < 1e-5 && radial <= r + 1e-5);
+                on_fluke |= (radial - r).abs() < 1e-5
+                    || ((along.abs() - 0.5).abs() < 1e-5 && radial <= r + 1e-5);
             }
             assert!(on_shank || on_fluke, "{v:?}");
         }
@@ -220,7 +258,11 @@ mod tests {
         for &g in &SymmetryGroup::d2().rotations {
             for v in &m.vertices {
                 let w = (g * v.as_dvec3()).as_vec3();
-                let nearest = m.vertices.iter().map(|x| x.distance(w)).fold(f32::INFINITY, f32::min);
+                let nearest = m
+                    .vertices
+                    .iter()
+                    .map(|x| x.distance(w))
+                    .fold(f32::INFINITY, f32::min);
                 assert!(nearest < 1e-5, "{nearest}");
             }
         }
@@ -231,7 +273,10 @@ mod tests {
             .iter()
             .map(|v| {
                 let w = (q * v.as_dvec3()).as_vec3();
-                m.vertices.iter().map(|x| x.distance(w)).fold(f32::INFINITY, f32::min)
+                m.vertices
+                    .iter()
+                    .map(|x| x.distance(w))
+                    .fold(f32::INFINITY, f32::min)
             })
             .fold(0.0_f32, f32::max);
         assert!(worst > 0.1);

@@ -10,8 +10,8 @@
 mod dolos;
 mod tetrapod;
 
-pub use dolos::{dolos, dolos_with, DolosProportions, DOLOS_STANDARD};
-pub use tetrapod::{tetrapod, tetrapod_with, TetrapodProportions, TETRAPOD_SPM};
+pub use dolos::{DOLOS_STANDARD, DolosProportions, dolos, dolos_with};
+pub use tetrapod::{TETRAPOD_SPM, TetrapodProportions, tetrapod, tetrapod_with};
 
 use super::TriMesh;
 use glam::DVec3;
@@ -67,7 +67,11 @@ impl Builder {
 
     fn finish(self, scale: f64) -> TriMesh {
         TriMesh {
-            vertices: self.vertices.iter().map(|&v| (v * scale).as_vec3()).collect(),
+            vertices: self
+                .vertices
+                .iter()
+                .map(|&v| (v * scale).as_vec3())
+                .collect(),
             triangles: self.triangles,
         }
     }
@@ -75,6 +79,10 @@ impl Builder {
 
 /// The extent along z of a set of points.
 fn z_extent(points: &[DVec3]) -> f64 {
-    let (lo, hi) = points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.z), hi.max(p.z)));
+    let (lo, hi) = points
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.z), hi.max(p.z))
+        });
     hi - lo
 }

@@ -11,7 +11,8 @@
 //! the original figure; they are self-consistent (the derived plan radius of the tip
 //! centres, 0.943 F = 0.607 H, and their drop below the centre, F/3 = 0.215 H, equal the
 //! table's I = 0.606 H and G = 0.215 H, and the leg bases of radius E at F − C = 0.167 H
-//! from the centre just touch each other), and the mesh's volume is 0.277 H³.
+//! from the centre just touch each other; the standing height they imply, 4F/3 + 0.943 B,
+//! is 1.001 H). The mesh (30 sides per leg) encloses 0.277 H³; finer meshes approach 0.28 H³.
 //!
 //! # Shape and frame
 //! Each leg is a cone of radius ρ(t) = R0 − s·t at distance t along its axis, through
@@ -30,7 +31,7 @@
 //! Each leg's lateral surface is a grid along its cone's straight generators, from its
 //! seam loop (shared vertices) to its tip ring, closed by a fan at the tip.
 
-use super::{z_extent, Builder};
+use super::{Builder, z_extent};
 use crate::catalog::TriMesh;
 use crate::geom::symmetry::tetrahedral_axes;
 
@@ -48,8 +49,12 @@ pub struct TetrapodProportions {
 }
 
 /// The Shore Protection Manual (1984) Tetrapod: B = 0.151, E = 0.235, F − C = 0.167, F = 0.644 (× H).
-pub const TETRAPOD_SPM: TetrapodProportions =
-    TetrapodProportions { tip_radius: 0.151, base_radius: 0.235, base_distance: 0.644 - 0.477, leg_length: 0.644 };
+pub const TETRAPOD_SPM: TetrapodProportions = TetrapodProportions {
+    tip_radius: 0.151,
+    base_radius: 0.235,
+    base_distance: 0.644 - 0.477,
+    leg_length: 0.644,
+};
 
 /// A tetrapod of standing height `height` metres with [`TETRAPOD_SPM`] proportions,
 /// 30 sides per leg (about 1100 triangles).
@@ -60,7 +65,12 @@ pub fn tetrapod(height: f64) -> TriMesh {
 /// A tetrapod with the given proportions; each of the three seams around a leg has
 /// `seam_segments` (≥ 2) segments, so a leg has 3·`seam_segments` sides, and each leg's
 /// side is cut into `levels` (≥ 1) rings. The result is scaled so its z-extent is `height`.
-pub fn tetrapod_with(height: f64, p: &TetrapodProportions, seam_segments: usize, levels: usize) -> TriMesh {
+pub fn tetrapod_with(
+    height: f64,
+    p: &TetrapodProportions,
+    seam_segments: usize,
+    levels: usize,
+) -> TriMesh {
     let seam_segments = seam_segments.max(2);
     let levels = levels.max(1);
     let legs = tetrahedral_axes();
@@ -159,7 +169,11 @@ mod tests {
             assert!((m.height() - h).abs() < 1e-5 * h);
             let ratio = m.volume() / (h * h * h);
             assert!((ratio - 0.28).abs() < 0.028, "volume {ratio} H³");
-            assert!(m.centroid().length() < 1e-5 * h, "centroid {:?}", m.centroid());
+            assert!(
+                m.centroid().length() < 1e-5 * h,
+                "centroid {:?}",
+                m.centroid()
+            );
             assert!(m.triangles.len() <= 5000);
         }
     }
@@ -169,7 +183,10 @@ mod tests {
         let coarse = tetrapod_with(1.0, &TETRAPOD_SPM, 10, 4).volume();
         let fine = tetrapod_with(1.0, &TETRAPOD_SPM, 40, 8).volume();
         assert!((fine - 0.28).abs() < 0.01, "fine {fine}");
-        assert!(coarse < fine && fine - coarse < 0.01, "coarse {coarse} fine {fine}");
+        assert!(
+            coarse < fine && fine - coarse < 0.01,
+            "coarse {coarse} fine {fine}"
+        );
     }
 
     #[test]
@@ -178,7 +195,11 @@ mod tests {
         for &g in &crate::geom::SymmetryGroup::tetrahedral().rotations {
             for v in &m.vertices {
                 let w = (g * v.as_dvec3()).as_vec3();
-                let nearest = m.vertices.iter().map(|x| x.distance(w)).fold(f32::INFINITY, f32::min);
+                let nearest = m
+                    .vertices
+                    .iter()
+                    .map(|x| x.distance(w))
+                    .fold(f32::INFINITY, f32::min);
                 assert!(nearest < 1e-5, "{nearest}");
             }
         }

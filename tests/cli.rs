@@ -1,0 +1,73 @@
+//! The `blockscan` binary end to end: `info --json`, `convert`, and errors on bad files.
+
+use std::path::Path;
+use std::process::Command;
+
+fn blockscan() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_blockscan"))
+}
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn info_json_reports_count_bounds_fields_and_density_for_files_of_other_tools() {
+    let expected: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(root().join("tests/fixtures/expected.json")).unwrap()).unwrap();
+    let files: Vec<&str> = expected["files"].as_array().unwrap().iter().map(|f| f["path"].as_str().unwrap()).collect();
+    let out = blockscan().current_dir(root()).arg("info").arg("--json").args(&files).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let got: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let got = got["files"].as_array().unwrap();
+    assert_eq!(got.len(), files.len());
+    for (g, e) in got.iter().zip(expected["files"].as_array().unwrap()) {
+        assert_eq!(g["path"], e["path"]);
+        assert_eq!(g["format"], e["format"]);
+        assert_eq!(g["points"], e["points"]);
+        for k in 0..3 {
+            for corner in ["min", "max"] {
+                let (a, b) = (g[corner][k].as_f64().unwrap(), e[corner][k].as_f64().unwrap());
+                assert!((a - b).abs() < 5e-4, "{} {corner}[{k}]: {a} vs {b}", e["path"]);
+            }
+        }
+        let fields: Vec<&str> = g["fields"].as_array().unwrap().iter().map(|f| f.as_str().unwrap()).collect();
+        assert_eq!(&fields[..3], ["x", "y", "z"]);
+        assert!(g["density_per_m2"].as_f64().unwrap() > 0.0);
+    }
+}
+
+#[test]
+fn convert_merges_tagged_inputs_into_las_and_ply_in_survey_coordinates() {
+    let dir = tempfile::tempdir().unwrap();
+    let las = dir.path().join("merged.laz");
+    let out = blockscan()
+        .current_dir(root())
+        .args(["convert", "uav:tests/fixtures/laspy_v12.las", "mbes:tests/fixtures/numpy_semicolon.txt", "--out"])
+        .arg(&las)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let ply = dir.path().join("merged.ply");
+    let out = blockscan().arg("convert").arg(&las).arg("--out").arg(&ply).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = blockscan().arg("info").arg("--json").arg(&ply).output().unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let f = &v["files"][0];
+    assert_eq!(f["points"], 2800);
+    assert!((f["min"][0].as_f64().unwrap() - 531250.04).abs() < 1e-3);
+    assert!((f["max"][1].as_f64().unwrap() - 3912559.835_f64.max(3912559.821)).abs() < 1e-3);
+    let fields = f["fields"].to_string();
+    assert!(fields.contains("\"sensor\"") && fields.contains("\"intensity\""), "{fields}");
+}
+
+#[test]
+fn a_bad_file_gives_a_clear_error_and_a_failing_exit_code() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("broken_survey.csv");
+    std::fs::write(&bad, "x,y,z\n1,2,3\n1,2,three\n").unwrap();
+    let out = blockscan().arg("info").arg(&bad).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("broken_survey.csv") && err.contains("line 3, column 3") && !err.contains("panicked"), "{err}");
+}
