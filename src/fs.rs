@@ -23,7 +23,18 @@ where
         write(&mut w)?;
         w.flush()?;
     }
+    persist(tmp, path)
+}
+
+/// Syncs a finished temporary file, gives it the usual permissions (0644 on
+/// Unix; temporary files start private) and renames it over `path`.
+pub fn persist(tmp: tempfile::NamedTempFile, path: &Path) -> io::Result<()> {
     tmp.as_file().sync_all()?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        tmp.as_file().set_permissions(std::fs::Permissions::from_mode(0o644))?;
+    }
     tmp.persist(path).map_err(|e| e.error)?;
     Ok(())
 }

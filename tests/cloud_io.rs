@@ -254,3 +254,28 @@ fn mutated_fixtures_never_panic() {
         }
     }
 }
+
+/// Our parallel record decoder agrees with the `las` crate's own point decoding.
+#[test]
+fn las_fields_agree_with_the_las_crate() {
+    for name in ["laspy_v12.las", "laspy_v14.las", "laspy_v14.laz"] {
+        let path = fixture(name);
+        let (cloud, origin) = read_cloud(&path, None).unwrap();
+        let mut reader = las::Reader::from_path(&path).unwrap();
+        let points: Vec<las::Point> = reader.read_all().unwrap().points().map(|p| p.unwrap()).collect();
+        assert_eq!(points.len(), cloud.len());
+        let get = |field: &str, i: usize| cloud.field(field).and_then(|f| f.values.get_f64(i));
+        for (i, p) in points.iter().enumerate() {
+            let q = origin + cloud.points[i].as_dvec3();
+            assert!((q - DVec3::new(p.x, p.y, p.z)).abs().max_element() < 1e-3, "{name} point {i}");
+            assert_eq!(get("intensity", i), Some(p.intensity as f64), "{name} intensity {i}");
+            assert_eq!(get("classification", i), Some(u8::from(p.classification) as f64), "{name} class {i}");
+            assert_eq!(get("gps_time", i), p.gps_time, "{name} gps_time {i}");
+            if let (Some(c), Some(colors)) = (p.color, &cloud.colors) {
+                // 16-bit colour comes back as its high byte; 8-bit colour stored in 16-bit slots as is.
+                let ours = colors[i];
+                assert!(ours[0] as u16 == c.red >> 8 || ours[0] as u16 == c.red, "{name} red {i}");
+            }
+        }
+    }
+}

@@ -191,16 +191,17 @@ fn load_block(catalog: &Path, entry: &BlockEntry) -> Result<BlockType, CatalogEr
         block: block.clone(),
         units: entry.units.clone(),
     })?;
-    let declared = match &entry.symmetry {
-        Some(name) => Some(SymmetryGroup::from_name(name).map_err(|error| {
-            CatalogError::UnknownSymmetry {
-                catalog: catalog.to_path_buf(),
-                block: block.clone(),
-                error,
-            }
-        })?),
-        None => None,
-    };
+    let declared =
+        match &entry.symmetry {
+            Some(name) => Some(SymmetryGroup::from_name(name).map_err(|error| {
+                CatalogError::UnknownSymmetry {
+                    catalog: catalog.to_path_buf(),
+                    block: block.clone(),
+                    error,
+                }
+            })?),
+            None => None,
+        };
     let mesh_path = file::resolve_mesh_path(catalog, &entry.mesh);
     if !mesh_path.is_file() {
         return Err(CatalogError::MissingMesh {

@@ -73,6 +73,83 @@ fn parse_extra_vlr(data: &[u8]) -> Vec<ExtraField> {
         .collect()
 }
 
+/// Byte offsets of the fields we keep inside a point record (LAS 1.4 R15, table 7–17).
+struct RecordSlots {
+    classification: usize,
+    classification_mask: u8,
+    gps_time: Option<usize>,
+    rgb: Option<usize>,
+}
+
+impl RecordSlots {
+    fn of(format: &las::point::Format) -> RecordSlots {
+        let gps_time = format.has_gps_time.then_some(if format.is_extended { 22 } else { 20 });
+        let rgb = format.has_color.then_some(if format.is_extended {
+            30
+        } else if format.has_gps_time {
+            28
+        } else {
+            20
+        });
+        let (classification, classification_mask) = if format.is_extended { (16, 0xff) } else { (15, 0x1f) };
+        RecordSlots { classification, classification_mask, gps_time, rgb }
+    }
+}
+
+/// Points and kept fields decoded from a run of records.
+#[derive(Default)]
+struct LasChunk {
+    pts: PointsBuilder,
+    intensity: Vec<i32>,
+    classification: Vec<i32>,
+    gps_time: Vec<f64>,
+    rgb: Vec<[u16; 3]>,
+}
+
+impl LasChunk {
+    fn append(&mut self, mut o: LasChunk) {
+        self.pts.append(o.pts);
+        self.intensity.append(&mut o.intensity);
+        self.classification.append(&mut o.classification);
+        self.gps_time.append(&mut o.gps_time);
+        self.rgb.append(&mut o.rgb);
+    }
+}
+
+fn decode_records(part: &[u8], rec: usize, slots: &RecordSlots, t: &las::Vector<las::Transform>, origin: DVec3) -> LasChunk {
+    let n = part.len() / rec;
+    let mut c = LasChunk {
+        pts: PointsBuilder::with_capacity(n, false, false),
+        intensity: Vec::with_capacity(n),
+        classification: Vec::with_capacity(n),
+        gps_time: Vec::with_capacity(if slots.gps_time.is_some() { n } else { 0 }),
+        rgb: Vec::with_capacity(if slots.rgb.is_some() { n } else { 0 }),
+    };
+    let u16_at = |r: &[u8], at: usize| u16::from_le_bytes([r[at], r[at + 1]]);
+    for r in part.chunks_exact(rec) {
+        let i32_at = |at: usize| i32::from_le_bytes([r[at], r[at + 1], r[at + 2], r[at + 3]]) as f64;
+        c.pts.push(
+            DVec3::new(
+                i32_at(0) * t.x.scale + t.x.offset,
+                i32_at(4) * t.y.scale + t.y.offset,
+                i32_at(8) * t.z.scale + t.z.offset,
+            ),
+            origin,
+        );
+        c.intensity.push(i32::from(u16_at(r, 12)));
+        c.classification.push(i32::from(r[slots.classification] & slots.classification_mask));
+        if let Some(at) = slots.gps_time {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(&r[at..at + 8]);
+            c.gps_time.push(f64::from_le_bytes(b));
+        }
+        if let Some(at) = slots.rgb {
+            c.rgb.push([u16_at(r, at), u16_at(r, at + 2), u16_at(r, at + 4)]);
+        }
+    }
+    c
+}
+
 fn las_error(path: &Path, e: las::Error) -> CloudError {
     CloudError::Las { path: path.to_path_buf(), message: e.to_string() }
 }
@@ -106,44 +183,32 @@ pub fn read_las(path: &Path, origin: Option<DVec3>) -> Result<(Cloud, DVec3), Cl
     });
     let rec = data.record_len();
     let raw = data.raw_bytes();
-    let (sx, sy, sz) = (t.x, t.y, t.z);
-    let parts: Vec<PointsBuilder> = raw
+    let slots = RecordSlots::of(&format);
+    let parts: Vec<LasChunk> = raw
         .par_chunks(rec * (1 << 16))
-        .map(|part| {
-            let mut pts = PointsBuilder::with_capacity(part.len() / rec, false, false);
-            for r in part.chunks_exact(rec) {
-                let xi = i32::from_le_bytes([r[0], r[1], r[2], r[3]]) as f64;
-                let yi = i32::from_le_bytes([r[4], r[5], r[6], r[7]]) as f64;
-                let zi = i32::from_le_bytes([r[8], r[9], r[10], r[11]]) as f64;
-                pts.push(
-                    DVec3::new(xi * sx.scale + sx.offset, yi * sy.scale + sy.offset, zi * sz.scale + sz.offset),
-                    origin,
-                );
-            }
-            pts
-        })
+        .map(|part| decode_records(part, rec, &slots, &t, origin))
         .collect();
-    let mut all = PointsBuilder::with_capacity(data.len(), false, false);
+    let mut all = LasChunk::default();
+    all.pts.points.reserve(data.len());
     for p in parts {
         all.append(p);
     }
     // LAS coordinates are scaled integers: they are always finite.
-    debug_assert_eq!(all.skipped, 0);
-
+    debug_assert_eq!(all.pts.skipped, 0);
     let mut fields = vec![
-        Field { name: "intensity".into(), values: FieldValues::Int(data.intensity().map(i32::from).collect()) },
-        Field { name: "classification".into(), values: FieldValues::Int(data.classification().map(i32::from).collect()) },
+        Field { name: "intensity".into(), values: FieldValues::Int(all.intensity) },
+        Field { name: "classification".into(), values: FieldValues::Int(all.classification) },
     ];
-    if let Some(times) = data.gps_time() {
-        fields.push(Field { name: "gps_time".into(), values: FieldValues::Double(times.collect()) });
+    if slots.gps_time.is_some() {
+        fields.push(Field { name: "gps_time".into(), values: FieldValues::Double(all.gps_time) });
     }
-    let colors = data.rgb().map(|rgb| {
-        let rgb: Vec<(u16, u16, u16)> = rgb.collect();
+    let colors = slots.rgb.map(|_| {
         // Some writers store 8-bit colour in 16-bit slots: detect by the maximum.
-        let max = rgb.iter().map(|&(r, g, b)| r.max(g).max(b)).max().unwrap_or(0);
+        let max = all.rgb.iter().map(|c| c[0].max(c[1]).max(c[2])).max().unwrap_or(0);
         let shift = if max > 255 { 8 } else { 0 };
-        rgb.into_iter().map(|(r, g, b)| [(r >> shift) as u8, (g >> shift) as u8, (b >> shift) as u8]).collect()
+        all.rgb.iter().map(|c| [(c[0] >> shift) as u8, (c[1] >> shift) as u8, (c[2] >> shift) as u8]).collect()
     });
+    let mut all_pts = all.pts;
     if format.extra_bytes > 0 {
         let extras = header
             .all_vlrs()
@@ -172,8 +237,8 @@ pub fn read_las(path: &Path, origin: Option<DVec3>) -> Result<(Cloud, DVec3), Cl
     let mut cloud = Cloud::new(Sensor::Other);
     cloud.path = path.to_path_buf();
     cloud.format = if format.is_compressed { Format::Laz } else { Format::Las };
-    cloud.bounds = all.bounds.unwrap_or_else(Bounds::empty);
-    cloud.points = all.points;
+    cloud.bounds = all_pts.bounds.take().unwrap_or_else(Bounds::empty);
+    cloud.points = std::mem::take(&mut all_pts.points);
     cloud.colors = colors;
     cloud.fields = fields;
     Ok((cloud, origin))
@@ -288,7 +353,5 @@ pub fn write_las(path: &Path, origin: DVec3, cloud: &Cloud) -> Result<(), CloudE
     }
     writer.close().map_err(|e| las_error(path, e))?;
     drop(writer);
-    tmp.as_file().sync_all().map_err(|e| CloudError::io(path, e))?;
-    tmp.persist(path).map_err(|e| CloudError::io(path, e.error))?;
-    Ok(())
+    crate::fs::persist(tmp, path).map_err(|e| CloudError::io(path, e))
 }

@@ -77,7 +77,11 @@ impl TriMesh {
     /// The three corners of triangle `t` in f64; an out-of-range index (see
     /// [`Self::check_indices`]) reads as the origin rather than panicking.
     fn corners(&self, t: &[u32; 3]) -> [DVec3; 3] {
-        t.map(|i| self.vertices.get(i as usize).map_or(DVec3::ZERO, |v| v.as_dvec3()))
+        t.map(|i| {
+            self.vertices
+                .get(i as usize)
+                .map_or(DVec3::ZERO, |v| v.as_dvec3())
+        })
     }
 
     /// The mesh with every vertex multiplied by `factor` (e.g. 0.001 for millimetres).

@@ -19,7 +19,7 @@ pub fn read_ply_bytes(path: &Path, bytes: &[u8]) -> Result<TriMesh, MeshError> {
     let parser = ply_rs::parser::Parser::<DefaultElement>::new();
     let ply = parser
         .read_ply(&mut std::io::Cursor::new(bytes))
-        .map_err(|e| MeshError::parse(path, "PLY data", e.to_string()))?;
+        .map_err(|e| ply_rs_error(path, &e.to_string()))?;
     let vertex_rows = ply
         .payload
         .get("vertex")
@@ -79,6 +79,24 @@ pub fn read_ply_bytes(path: &Path, bytes: &[u8]) -> Result<TriMesh, MeshError> {
         vertices,
         triangles,
     })
+}
+
+/// ply-rs's multi-line messages ("Line 11: Couln't read element line.\n\tString: '1 x 0'...")
+/// condensed to the line number and the offending text.
+fn ply_rs_error(path: &Path, message: &str) -> MeshError {
+    let first = message.lines().next().unwrap_or("").trim();
+    let (place, rest) = match first.strip_prefix("Line ").and_then(|r| r.split_once(':')) {
+        Some((n, rest)) => (format!("line {}", n.trim()), rest.trim()),
+        None => ("PLY data".to_string(), first),
+    };
+    let text = message
+        .split_once("String: '")
+        .and_then(|(_, t)| t.split_once('\''))
+        .map(|(t, _)| t.trim().to_string());
+    match text {
+        Some(t) => MeshError::parse(path, place, format!("cannot parse {t:?}")),
+        None => MeshError::parse(path, place, rest.to_string()),
+    }
 }
 
 fn scalar(p: &Property) -> Option<f64> {
@@ -170,6 +188,16 @@ mod tests {
             e.contains("bad.ply") && e.contains("face 0") && e.contains("7"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn ascii_error_has_the_line() {
+        let text = "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n\
+                    property float z\nend_header\n0 0 0\n1 oops 0\n";
+        let e = read_ply_bytes(Path::new("l.ply"), text.as_bytes())
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "l.ply: line 9: cannot parse \"1 oops 0\"");
     }
 
     #[test]
