@@ -181,6 +181,11 @@ fn non_finite_coordinates_are_skipped_and_counted() {
     assert_eq!((c.len(), c.skipped_non_finite), (2, 1));
     // Fields stay aligned with the points that were kept.
     assert_eq!(c.field("instance").unwrap().values, FieldValues::Int(vec![7, 9]));
+    // A leading NaN row does not pull the origin to zero: survey coordinates stay exact.
+    let text = "ply\nformat ascii 1.0\nelement vertex 2\nproperty double x\nproperty double y\nproperty double z\nend_header\nnan nan nan\n9876543.2105 3912480.1234 -12.3456\n";
+    let (c, origin) = read_ply_bytes(Path::new("lead.ply"), text.as_bytes(), None).unwrap();
+    let q = origin + c.points[0].as_dvec3();
+    assert!((q - DVec3::new(9876543.2105, 3912480.1234, -12.3456)).abs().max_element() < 1e-4, "{q}");
     // A file with only non-finite points is empty, and says why.
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("allnan.xyz");

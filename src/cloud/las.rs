@@ -177,12 +177,21 @@ pub fn read_las(path: &Path, origin: Option<DVec3>) -> Result<(Cloud, DVec3), Cl
     }
     let data = reader.read_all().map_err(|e| las_error(path, e))?;
     let t = header.transforms();
-    let origin = origin.unwrap_or_else(|| {
-        let b = header.bounds();
-        origin_near(DVec3::new(b.min.x, b.min.y, b.min.z))
-    });
     let rec = data.record_len();
     let raw = data.raw_bytes();
+    // The first point, not the header bounds, fixes the origin: some writers leave
+    // the bounds at zero, which would cost f32 precision at survey coordinates.
+    let origin = origin.unwrap_or_else(|| match raw.get(..12) {
+        Some(r) => {
+            let at = |k: usize| i32::from_le_bytes([r[k], r[k + 1], r[k + 2], r[k + 3]]) as f64;
+            origin_near(DVec3::new(
+                at(0) * t.x.scale + t.x.offset,
+                at(4) * t.y.scale + t.y.offset,
+                at(8) * t.z.scale + t.z.offset,
+            ))
+        }
+        None => DVec3::ZERO,
+    });
     let slots = RecordSlots::of(&format);
     let parts: Vec<LasChunk> = raw
         .par_chunks(rec * (1 << 16))

@@ -322,6 +322,18 @@ impl Chunk {
         }
     }
 
+    /// Adds a row of decoded property values; when no origin is set yet, the
+    /// first finite point fixes it.
+    fn push_values(&mut self, layout: &VertexLayout, origin: &mut Option<DVec3>, values: &[f64]) {
+        let p = DVec3::new(values[layout.xyz[0]], values[layout.xyz[1]], values[layout.xyz[2]]);
+        let o = match *origin {
+            Some(o) => o,
+            None if p.is_finite() => *origin.insert(origin_near(p)),
+            None => DVec3::ZERO, // the row is skipped as non-finite
+        };
+        self.push_row(layout, o, |i| values[i]);
+    }
+
     fn append(&mut self, other: Chunk) {
         self.pts.append(other.pts);
         for (a, b) in self.fields.iter_mut().zip(other.fields) {
@@ -620,11 +632,7 @@ fn read_binary_vertex_rows(
             }
             offset = next;
         }
-        let o = *origin.get_or_insert_with(|| {
-            let p = DVec3::new(values[layout.xyz[0]], values[layout.xyz[1]], values[layout.xyz[2]]);
-            if p.is_finite() { origin_near(p) } else { DVec3::ZERO }
-        });
-        chunk.push_row(layout, o, |i| values[i]);
+        chunk.push_values(layout, &mut origin, &values);
     }
     let origin = origin.unwrap_or(DVec3::ZERO);
     Ok((chunk.into_cloud(path, layout), origin))
@@ -697,11 +705,7 @@ fn read_ascii_body(
                 format!("more values than the {} properties the header declares", vertex.props.len()),
             ));
         }
-        let o = *origin.get_or_insert_with(|| {
-            let p = DVec3::new(values[layout.xyz[0]], values[layout.xyz[1]], values[layout.xyz[2]]);
-            if p.is_finite() { origin_near(p) } else { DVec3::ZERO }
-        });
-        chunk.push_row(layout, o, |i| values[i]);
+        chunk.push_values(layout, &mut origin, &values);
     }
     let origin = origin.unwrap_or(DVec3::ZERO);
     Ok((chunk.into_cloud(path, layout), origin))
