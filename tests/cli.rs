@@ -47,7 +47,9 @@ fn convert_merges_tagged_inputs_into_las_and_ply_in_survey_coordinates() {
         .arg(&las)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("2000 points, sensor uav (given)") && err.contains("800 points, sensor mbes (given)"), "{err}");
     let ply = dir.path().join("merged.ply");
     let out = blockscan().arg("convert").arg(&las).arg("--out").arg(&ply).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

@@ -1,7 +1,7 @@
 //! `blockscan convert IN... --out OUT`: merge clouds into one scene and write PLY, LAS or LAZ.
 
 use super::{parse_inputs, sensor_arg};
-use crate::cloud::{write_las, write_ply, Cloud, Field, FieldValues, Format, Scene, Sensor};
+use crate::cloud::{write_las, write_ply, Cloud, Field, FieldValues, Format, Scene, Sensor, SensorSource};
 use anyhow::{bail, Result};
 use std::path::PathBuf;
 
@@ -67,9 +67,22 @@ pub fn merge(scene: &Scene) -> Cloud {
     out
 }
 
+/// Tells the user which sensor each file was taken as, and why.
+pub fn report_sensors(scene: &Scene, sources: &[SensorSource]) {
+    for (cloud, source) in scene.clouds.iter().zip(sources) {
+        let why = match source {
+            SensorSource::Given => "given",
+            SensorSource::Guessed => "guessed from the file name",
+            SensorSource::Default => "not given and not guessable from the name; tag it uav:FILE or mbes:FILE",
+        };
+        eprintln!("{}: {} points, sensor {} ({why})", cloud.path.display(), cloud.len(), cloud.sensor);
+    }
+}
+
 /// Runs `blockscan convert`.
 pub fn run(args: ConvertArgs) -> Result<()> {
-    let (scene, _) = Scene::read(&parse_inputs(&args.files, args.sensor))?;
+    let (scene, sources) = Scene::read(&parse_inputs(&args.files, args.sensor))?;
+    report_sensors(&scene, &sources);
     let merged = merge(&scene);
     match Format::from_path(&args.out) {
         Some(Format::Ply) => write_ply(&args.out, scene.origin, &merged)?,
