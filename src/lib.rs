@@ -7,6 +7,7 @@
 pub mod catalog;
 pub mod cli;
 pub mod cloud;
+pub mod eval;
 pub mod fs;
 pub mod geom;
 pub mod plan;

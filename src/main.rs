@@ -19,6 +19,8 @@ enum Command {
     Convert(cli::convert::ConvertArgs),
     /// Block catalog: generate the parametric catalog, describe a catalog.
     Blocks(cli::blocks::BlocksArgs),
+    /// Compare a plan with a truth plan: segmentation, pose, detection, type metrics.
+    Eval(cli::eval::EvalArgs),
     /// Benchmarks that print a table.
     Bench(cli::bench::BenchArgs),
 }
@@ -29,6 +31,7 @@ fn main() -> std::process::ExitCode {
         Command::Info(a) => cli::info::run(a),
         Command::Convert(a) => cli::convert::run(a),
         Command::Blocks(a) => cli::blocks::run(a),
+        Command::Eval(a) => cli::eval::run(a),
         Command::Bench(a) => cli::bench::run(a),
     };
     match result {

@@ -181,6 +181,18 @@ fn non_finite_coordinates_are_skipped_and_counted() {
     assert_eq!((c.len(), c.skipped_non_finite), (2, 1));
     // Fields stay aligned with the points that were kept.
     assert_eq!(c.field("instance").unwrap().values, FieldValues::Int(vec![7, 9]));
+    // The same in a binary PLY (the parallel column decoder), with NaN rows first and inside.
+    let dir = tempfile::tempdir().unwrap();
+    let bin = dir.path().join("nan_binary.ply");
+    let mut cloud = Cloud::new(Sensor::Uav);
+    cloud.points = vec![Vec3::NAN, Vec3::new(1.0, 2.0, 3.0), Vec3::new(f32::INFINITY, 0.0, 0.0), Vec3::new(4.0, 5.0, 6.0)];
+    cloud.normals = Some(vec![Vec3::X, Vec3::Y, Vec3::Z, -Vec3::X]);
+    cloud.fields.push(Field { name: "instance".into(), values: FieldValues::Int(vec![7, 8, 9, 10]) });
+    write_ply(&bin, DVec3::new(531_250.0, 3_912_480.0, 0.0), &cloud).unwrap();
+    let (c, _) = read_cloud(&bin, None).unwrap();
+    assert_eq!((c.len(), c.skipped_non_finite), (2, 2));
+    assert_eq!(c.field("instance").unwrap().values, FieldValues::Int(vec![8, 10]));
+    assert_eq!(c.normals.as_ref().unwrap(), &vec![Vec3::Y, -Vec3::X]);
     // A leading NaN row does not pull the origin to zero: survey coordinates stay exact.
     let text = "ply\nformat ascii 1.0\nelement vertex 2\nproperty double x\nproperty double y\nproperty double z\nend_header\nnan nan nan\n9876543.2105 3912480.1234 -12.3456\n";
     let (c, origin) = read_ply_bytes(Path::new("lead.ply"), text.as_bytes(), None).unwrap();

@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod blocks;
 pub mod convert;
+pub mod eval;
 pub mod info;
 
 use crate::cloud::{Input, Sensor};

@@ -195,7 +195,7 @@ pub fn read_las(path: &Path, origin: Option<DVec3>) -> Result<(Cloud, DVec3), Cl
     let slots = RecordSlots::of(&format);
     let parts: Vec<LasChunk> = raw
         .par_chunks(rec * (1 << 16))
-        .map(|part| decode_records(part, rec, &slots, &t, origin))
+        .map(|part| decode_records(part, rec, &slots, t, origin))
         .collect();
     let mut all = LasChunk::default();
     all.pts.points.reserve(data.len());

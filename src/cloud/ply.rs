@@ -412,7 +412,7 @@ fn read_binary_body(
     let Some(stride) = vertex.fixed_stride() else {
         return read_binary_vertex_rows(path, bytes, offset, vertex, layout, origin, big);
     };
-    let needed = vertex.count.checked_mul(stride).unwrap_or(usize::MAX);
+    let needed = vertex.count.saturating_mul(stride);
     let available = bytes.len().saturating_sub(offset);
     if needed > available {
         let rows = available / stride.max(1);
@@ -497,17 +497,19 @@ fn decode_fixed_rows(
 ) -> Chunk {
     let rows = part.len() / stride;
     let mut chunk = Chunk::new(layout, rows);
-    let mut cols: Vec<Vec<f64>> = vec![Vec::with_capacity(rows); 3];
+    let mut cols: Vec<Vec<f64>> = (0..3).map(|_| Vec::with_capacity(rows)).collect();
     for (k, col) in cols.iter_mut().enumerate() {
         decode_column(part, stride, prop_at[layout.xyz[k]], big, col);
     }
     // Rows kept (all unless some coordinate is NaN or infinite).
     let mut kept: Vec<usize> = Vec::new();
-    for r in 0..rows {
-        let ok = chunk.pts.push(DVec3::new(cols[0][r], cols[1][r], cols[2][r]), origin);
-        if !ok && kept.is_empty() {
+    let mut skipping = false;
+    for (r, ((&x, &y), &z)) in cols[0].iter().zip(&cols[1]).zip(&cols[2]).enumerate() {
+        let ok = chunk.pts.push(DVec3::new(x, y, z), origin);
+        if !ok && !skipping {
+            skipping = true;
             kept.extend(0..r);
-        } else if ok && !kept.is_empty() {
+        } else if ok && skipping {
             kept.push(r);
         }
     }

@@ -147,7 +147,9 @@ pub fn read_xyz_bytes(path: &Path, bytes: &[u8], origin: Option<DVec3>) -> Resul
     };
 
     const LINES_PER_TASK: usize = 1 << 15;
-    let parts: Vec<Result<(PointsBuilder, Vec<Vec<f32>>), CloudError>> = data
+    /// Points of a run of lines plus their extra columns.
+    type Part = (PointsBuilder, Vec<Vec<f32>>);
+    let parts: Vec<Result<Part, CloudError>> = data
         .par_chunks(LINES_PER_TASK)
         .enumerate()
         .map(|(chunk_index, chunk)| {
