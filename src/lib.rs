@@ -11,3 +11,5 @@ pub mod eval;
 pub mod fs;
 pub mod geom;
 pub mod plan;
+pub mod preview;
+pub mod synth;

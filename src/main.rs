@@ -19,6 +19,10 @@ enum Command {
     Convert(cli::convert::ConvertArgs),
     /// Block catalog: generate the parametric catalog, describe a catalog.
     Blocks(cli::blocks::BlocksArgs),
+    /// Synthetic breakwater scenes: physics stacking, UAV/MBES simulation, truth plans.
+    Synth(cli::synth::SynthArgs),
+    /// Picture of clouds (top or oblique view) as PNG, without a display.
+    Render(cli::render::RenderArgs),
     /// Compare a plan with a truth plan: segmentation, pose, detection, type metrics.
     Eval(cli::eval::EvalArgs),
     /// Benchmarks that print a table.
@@ -31,6 +35,8 @@ fn main() -> std::process::ExitCode {
         Command::Info(a) => cli::info::run(a),
         Command::Convert(a) => cli::convert::run(a),
         Command::Blocks(a) => cli::blocks::run(a),
+        Command::Synth(a) => cli::synth::run(a),
+        Command::Render(a) => cli::render::run(a),
         Command::Eval(a) => cli::eval::run(a),
         Command::Bench(a) => cli::bench::run(a),
     };

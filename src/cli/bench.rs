@@ -29,6 +29,34 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Time synthetic scenes (stacking, measurement, writing) and measure density and
+    /// noise back from the written files.
+    Synth {
+        /// Blocks per scene.
+        #[arg(long, default_value_t = 50)]
+        blocks: usize,
+        /// Scenes timed one after the other (then the same number in parallel).
+        #[arg(long, default_value_t = 3)]
+        scenes: usize,
+        /// Seed of the set.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Block catalog.
+        #[arg(long, default_value = "assets/blocks/catalog.toml")]
+        catalog: PathBuf,
+        /// Block types.
+        #[arg(long, default_value = "TP4,TP8")]
+        types: String,
+        /// Placement.
+        #[arg(long, value_enum, default_value_t = crate::synth::Placement::Random)]
+        placement: crate::synth::Placement,
+        /// Keep the scenes in this folder (else a temporary one).
+        #[arg(long)]
+        keep: Option<PathBuf>,
+        /// Print JSON instead of tables.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Serialize)]
@@ -42,6 +70,9 @@ struct ReadResult {
 /// Runs `blockscan bench`.
 pub fn run(args: BenchArgs) -> Result<()> {
     match args.command {
+        BenchCommand::Synth { blocks, scenes, seed, catalog, types, placement, keep, json } => {
+            super::bench_synth::run(super::bench_synth::Options { blocks, scenes, seed, catalog, types, placement, keep, json })
+        }
         BenchCommand::Read { files, repeat, json } => {
             let mut results = Vec::new();
             for path in &files {

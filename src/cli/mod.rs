@@ -2,10 +2,13 @@
 //! Each has an `Args` struct (clap) and a `run` function returning `anyhow::Result`.
 
 pub mod bench;
+pub mod bench_synth;
 pub mod blocks;
 pub mod convert;
 pub mod eval;
 pub mod info;
+pub mod render;
+pub mod synth;
 
 use crate::cloud::{Input, Sensor};
 use std::path::PathBuf;

@@ -1,0 +1,106 @@
+//! Multibeam echo-sounder: swaths of beams within ±60° of the vertical from ship tracks
+//! along the breakwater; soundings only below the water level; footprint blur (each
+//! sounding is the mean range over its beam) and position noise that grows with depth.
+//! The noise is isotropic with σ(d) = σ0 + k·d, a simplification of the total propagated
+//! uncertainty sonar surveys are specified by; it is what `blockscan bench synth` measures back
+//! from the written clouds (as the scatter normal to the block surfaces).
+
+use super::profile::MbesProfile;
+use super::scene_mesh::SceneMesh;
+use super::sensor::{Area, SimPoint, gaussian, jitter_direction, occupied_density, rng_for, thin_to_density};
+use crate::cloud::Sensor;
+use glam::Vec3;
+use rand::Rng;
+use rayon::prelude::*;
+
+/// Track positions across the breakwater (y): the first where the ground is
+/// `min_track_depth_m` deep, the others seawards of it at `track_spacing_m`.
+/// `depth_at(y)` is the water depth over the ground at y.
+pub fn tracks(profile: &MbesProfile, area: &Area, depth_at: &dyn Fn(f32) -> f32) -> Vec<f32> {
+    let steps = 400;
+    let mut shallowest_ok = area.min[1];
+    for i in 0..=steps {
+        let y = area.min[1] + (area.max[1] - area.min[1]) * i as f32 / steps as f32;
+        if depth_at(y) >= profile.min_track_depth_m as f32 {
+            shallowest_ok = y;
+        }
+    }
+    (0..profile.tracks).map(|k| shallowest_ok - k as f32 * profile.track_spacing_m as f32).collect()
+}
+
+/// Simulates an MBES survey of `mesh` over `area` from ships on the given tracks.
+pub fn simulate(
+    mesh: &SceneMesh,
+    area: &Area,
+    profile: &MbesProfile,
+    water_level: f32,
+    track_y: &[f32],
+    seed: u64,
+) -> Vec<SimPoint> {
+    if track_y.is_empty() {
+        return Vec::new();
+    }
+    let target = profile.density_per_m2;
+    let wanted = profile.oversample * target;
+    let half = (profile.swath_half_angle_deg as f32).to_radians();
+    let tilt = (profile.head_tilt_deg as f32).to_radians();
+    let beam_half = 0.5 * (profile.beam_width_deg as f32).to_radians();
+    let transducer_z = water_level - profile.draft_m as f32;
+    let margin = 2.0;
+    let mut points = Vec::new();
+    let mut soundings = (wanted * area.area() as f64) as usize;
+    for round in 0..4u64 {
+        let chunk = 4096;
+        let chunks = soundings.div_ceil(chunk);
+        let found: Vec<Vec<SimPoint>> = (0..chunks)
+            .into_par_iter()
+            .map(|c| {
+                let mut rng = rng_for(seed, 101 + round, c as u64);
+                let mut out = Vec::new();
+                for _ in 0..chunk {
+                    let ty = track_y[rng.random_range(0..track_y.len())];
+                    let x = rng.random_range(area.min[0] - margin..area.max[0] + margin);
+                    let ship = Vec3::new(x, ty, transducer_z);
+                    // Beams fan out across the track, in the y–z plane.
+                    let a = tilt + rng.random_range(-half..half);
+                    let dir = Vec3::new(0.0, a.sin(), -a.cos());
+                    let Some(centre) = mesh.cast(ship, dir, 200.0) else { continue };
+                    if centre.point.z >= water_level || !area.contains(centre.point) {
+                        continue;
+                    }
+                    // Footprint: the mean range of a few rays within the beam.
+                    let mut sum = centre.range;
+                    let mut n = 1.0;
+                    for _ in 1..profile.footprint_rays {
+                        let d = jitter_direction(&mut rng, dir, beam_half);
+                        if let Some(h) = mesh.cast(ship, d, 200.0) {
+                            sum += h.range;
+                            n += 1.0;
+                        }
+                    }
+                    let depth = (water_level - centre.point.z) as f64;
+                    let mut range = sum / n;
+                    if rng.random::<f64>() < profile.outlier_fraction {
+                        let r = profile.outlier_range_m as f32;
+                        range += rng.random_range(-r..r);
+                    }
+                    let sigma = profile.sigma_at_depth(depth) as f32;
+                    let noise = Vec3::new(gaussian(&mut rng), gaussian(&mut rng), gaussian(&mut rng)) * sigma;
+                    let p = ship + dir * range + noise;
+                    if p.z >= water_level {
+                        continue;
+                    }
+                    out.push(SimPoint { point: p, instance: centre.instance, sensor: Sensor::Mbes });
+                }
+                out
+            })
+            .collect();
+        points.extend(found.into_iter().flatten());
+        let d = occupied_density(&points);
+        if d >= wanted || d <= 0.0 {
+            break;
+        }
+        soundings = ((wanted / d - 1.0).max(0.1) * soundings as f64 * 1.1) as usize;
+    }
+    thin_to_density(points, target, seed ^ 0x3BE5)
+}

@@ -1,0 +1,296 @@
+//! Synthetic breakwater scenes: blocks of the catalog stacked by physics (rapier) on a
+//! breakwater section, measured by simulated UAV photogrammetry and multibeam sonar, with
+//! exact truth. The segmentation network learns from these, and every accuracy figure is
+//! measured on them.
+//!
+//! Flow: [`section`] (ground mesh) → [`stack`] (rapier, compound colliders from
+//! [`collider`]) → [`scene_mesh`] (posed meshes + ground, one BVH) → [`uav`] / [`mbes`]
+//! (ray casting, noise, thinning to density, per [`profile`]) → [`write`] (PLY + truth
+//! plan + manifest).
+
+pub mod check;
+pub mod collider;
+pub mod mbes;
+pub mod profile;
+pub mod scene_mesh;
+pub mod section;
+pub mod sensor;
+pub mod stack;
+pub mod uav;
+pub mod write;
+
+use crate::catalog::{BlockType, Catalog};
+use crate::cloud::Sensor;
+use crate::plan::{Block, Plan};
+use glam::{DMat3, DVec3};
+pub use profile::{MbesProfile, SensorProfile, UavProfile};
+use scene_mesh::SceneMesh;
+pub use section::Section;
+use sensor::{Area, SimPoint};
+pub use stack::{PlacedBlock, Placement, StackParams, StackReport};
+use std::time::Instant;
+
+/// Which sensors measure a scene.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Sensors {
+    /// UAV photogrammetry only (above the water level).
+    Uav,
+    /// Multibeam only (below the water level).
+    Mbes,
+    /// Both, split at the water level, as real surveys are merged.
+    Both,
+}
+
+impl Sensors {
+    /// True when the UAV flies.
+    pub fn uav(self) -> bool {
+        matches!(self, Sensors::Uav | Sensors::Both)
+    }
+    /// True when the ship sails.
+    pub fn mbes(self) -> bool {
+        matches!(self, Sensors::Mbes | Sensors::Both)
+    }
+}
+
+/// What the blocks lie on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Layout {
+    /// A breakwater section: toe berm, armour slope, crest; a two-layer armour.
+    Armour,
+    /// A loose pile on flat ground.
+    Pile,
+}
+
+/// Everything that defines a family of scenes (the seed picks one).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SynthConfig {
+    /// Catalog type names used, with their relative frequency.
+    pub types: Vec<(String, f64)>,
+    /// Blocks per scene.
+    pub blocks: usize,
+    /// Placement mode.
+    pub placement: Placement,
+    /// Ground layout.
+    pub layout: Layout,
+    /// Slope run per unit rise; each scene draws one from this range (1.3–2 on site).
+    pub slope_run: (f64, f64),
+    /// Toe berm height (m, scene z).
+    pub toe_z: f64,
+    /// Crest height of the under-layer (m, scene z).
+    pub crest_z: f64,
+    /// Under-layer roughness amplitude (m).
+    pub roughness_m: f64,
+    /// Sensors.
+    pub sensors: Sensors,
+    /// Sensor parameters.
+    pub profile: SensorProfile,
+    /// Survey origin added to every written coordinate.
+    pub origin: [f64; 3],
+}
+
+impl Default for SynthConfig {
+    fn default() -> Self {
+        SynthConfig {
+            types: vec![("TP4".into(), 1.0), ("TP8".into(), 1.0)],
+            blocks: 50,
+            placement: Placement::Random,
+            layout: Layout::Armour,
+            slope_run: (1.5, 1.5),
+            toe_z: -3.0,
+            crest_z: 1.5,
+            roughness_m: 0.12,
+            sensors: Sensors::Both,
+            profile: SensorProfile::default(),
+            origin: [0.0; 3],
+        }
+    }
+}
+
+/// A scene that could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum SynthError {
+    /// A type named in the configuration is not in the catalog.
+    #[error("type {name:?} is not in the catalog {catalog} (it has: {known})")]
+    UnknownType {
+        /// The name asked for.
+        name: String,
+        /// The catalog file.
+        catalog: String,
+        /// The names it has.
+        known: String,
+    },
+    /// A value of the configuration out of range.
+    #[error("{0}")]
+    Config(String),
+    /// The ray-casting structure could not be built.
+    #[error("{0}")]
+    Mesh(String),
+}
+
+/// Seconds spent in each stage of one scene.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct StageTimes {
+    /// Ground mesh, colliders and rapier stacking.
+    pub stack_s: f64,
+    /// Ray casting, noise, thinning (both sensors).
+    pub measure_s: f64,
+    /// Writing the cloud and the truth.
+    pub write_s: f64,
+}
+
+/// One generated scene.
+pub struct SynthScene {
+    /// The seed that made it.
+    pub seed: u64,
+    /// The ground it was built on.
+    pub section: Section,
+    /// Catalog index of each placed block's type (parallel to `blocks`).
+    pub type_codes: Vec<i32>,
+    /// The settled blocks; block `i` has instance id `i + 1`.
+    pub blocks: Vec<PlacedBlock>,
+    /// Simulated measurements, UAV first.
+    pub points: Vec<SimPoint>,
+    /// What the stacking did.
+    pub stack: StackReport,
+    /// Time per stage.
+    pub times: StageTimes,
+}
+
+impl SynthScene {
+    /// The truth plan: exact poses, survey frame, `points` = measured points per block.
+    pub fn truth_plan(&self, catalog: &Catalog, catalog_ref: &str, origin: DVec3) -> Plan {
+        let mut plan = Plan::new(origin, catalog_ref);
+        let mut counts = vec![0u64; self.blocks.len() + 1];
+        for p in &self.points {
+            if p.instance > 0 && (p.instance as usize) < counts.len() {
+                counts[p.instance as usize] += 1;
+            }
+        }
+        for (i, (b, &code)) in self.blocks.iter().zip(&self.type_codes).enumerate() {
+            let name = catalog.blocks.get(code as usize).map(|t| t.name.clone()).unwrap_or_default();
+            let rotation = DMat3::from_quat(b.rotation.as_dquat().normalize());
+            let position = origin + b.translation.as_dvec3();
+            let mut block = Block::new(i as u32 + 1, name, position, rotation);
+            block.points = counts[i + 1];
+            block.fitness = 1.0;
+            plan.blocks.push(block);
+        }
+        plan
+    }
+}
+
+fn resolve_types<'c>(catalog: &'c Catalog, config: &SynthConfig) -> Result<(Vec<&'c BlockType>, Vec<i32>, Vec<f64>), SynthError> {
+    let mut types = Vec::new();
+    let mut codes = Vec::new();
+    let mut weights = Vec::new();
+    for (name, w) in &config.types {
+        let Some(i) = catalog.blocks.iter().position(|b| &b.name == name) else {
+            return Err(SynthError::UnknownType {
+                name: name.clone(),
+                catalog: catalog.path.display().to_string(),
+                known: catalog.blocks.iter().map(|b| b.name.as_str()).collect::<Vec<_>>().join(", "),
+            });
+        };
+        if !(w.is_finite() && *w > 0.0) {
+            return Err(SynthError::Config(format!("type {name}: weight must be positive, not {w}")));
+        }
+        types.push(&catalog.blocks[i]);
+        codes.push(i as i32);
+        weights.push(*w);
+    }
+    if types.is_empty() {
+        return Err(SynthError::Config("no block types given".into()));
+    }
+    Ok((types, codes, weights))
+}
+
+/// The ground for a scene of this configuration and seed, sized so that `blocks` blocks
+/// make a two-layer armour (or a pile) on it.
+pub fn section_for(config: &SynthConfig, types: &[&BlockType], weights: &[f64], seed: u64) -> Section {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x5EC7_1011);
+    let (a, b) = config.slope_run;
+    let slope_run = if b > a { rng.random_range(a..b) } else { a };
+    let h = types.iter().map(|t| t.height).fold(0.0, f64::max);
+    let dn = stack::mean_nominal_diameter(types, weights);
+    let slope_area = config.blocks as f64 * dn * dn / stack::TWO_LAYER_PACKING;
+    let mut s = Section {
+        length_m: 1.0,
+        toe_z: config.toe_z,
+        toe_width_m: 1.5 * h,
+        crest_z: config.crest_z,
+        crest_width_m: 1.0 * h,
+        slope_run,
+        roughness_m: config.roughness_m,
+        flat: config.layout == Layout::Pile,
+        seed,
+    };
+    if s.flat {
+        // A heap spreads over roughly twice the area of a two-layer carpet.
+        s.length_m = (2.0 * slope_area).sqrt().max(3.0 * h);
+    } else {
+        s.length_m = (slope_area / s.surface_width_m()).max(2.5 * h);
+    }
+    s
+}
+
+/// Makes one scene: stacking and measurement (writing is [`write::write_scene`]).
+pub fn make_scene(catalog: &Catalog, config: &SynthConfig, seed: u64) -> Result<SynthScene, SynthError> {
+    config.profile.validate().map_err(SynthError::Config)?;
+    if config.blocks == 0 {
+        return Err(SynthError::Config("--blocks must be at least 1".into()));
+    }
+    let (a, b) = config.slope_run;
+    if !(a.is_finite() && b.is_finite() && a > 0.0 && b >= a) {
+        return Err(SynthError::Config(format!("slope run {a}..{b} must be positive and increasing")));
+    }
+    let (types, codes, weights) = resolve_types(catalog, config)?;
+    let t0 = Instant::now();
+    let section = section_for(config, &types, &weights, seed);
+    let ground = section.mesh(0.25, 1.0);
+    let params = StackParams {
+        placement: config.placement,
+        blocks: config.blocks,
+        settle_speed: 0.05,
+        settle_spin: 0.1,
+        max_batch_time_s: 6.0,
+        seed,
+    };
+    let (blocks, report) = stack::stack(&types, &weights, &section, &ground, &params);
+    let stack_s = t0.elapsed().as_secs_f64();
+
+    let t1 = Instant::now();
+    let posed: Vec<(i32, &crate::catalog::TriMesh, PlacedBlock)> =
+        blocks.iter().enumerate().map(|(i, b)| (i as i32 + 1, &types[b.type_index].mesh, *b)).collect();
+    let mesh = SceneMesh::new(&ground.mesh, &posed).map_err(SynthError::Mesh)?;
+    let area = Area { min: [0.0, 0.0], max: [section.length_m as f32, section.width_m() as f32] };
+    let water = config.profile.water_level_m as f32;
+    let mut points = Vec::new();
+    if config.sensors.uav() {
+        let aim = |x: f32, y: f32| ground.height(x as f64, y as f64) as f32;
+        points.extend(uav::simulate(&mesh, &area, &config.profile.uav, water, &aim, seed ^ 0x0A0A));
+    }
+    if config.sensors.mbes() {
+        let depth = |y: f32| water - section.profile_z(y as f64) as f32;
+        let tracks = mbes::tracks(&config.profile.mbes, &area, &depth);
+        points.extend(mbes::simulate(&mesh, &area, &config.profile.mbes, water, &tracks, seed ^ 0x0B0B));
+    }
+    let measure_s = t1.elapsed().as_secs_f64();
+    let type_codes = blocks.iter().map(|b| codes[b.type_index]).collect();
+    Ok(SynthScene {
+        seed,
+        section,
+        type_codes,
+        blocks,
+        points,
+        stack: report,
+        times: StageTimes { stack_s, measure_s, write_s: 0.0 },
+    })
+}
+
+/// The sensor of a simulated point as a cloud sensor code.
+pub fn sensor_code(s: Sensor) -> i32 {
+    s.code()
+}

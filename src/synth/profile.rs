@@ -1,0 +1,247 @@
+//! Sensor profiles: every parameter of the UAV and MBES simulations, with units, in TOML.
+//!
+//! A profile file may hold a `[uav]` table, an `[mbes]` table or both; keys left out keep
+//! their defaults ([`UavProfile::default`], [`MbesProfile::default`]). The defaults are the
+//! named profiles `uav` and `mbes`; `blockscan synth --print-profile` writes them out.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// UAV photogrammetry simulation parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct UavProfile {
+    /// Target mean point density, points per m² of occupied plan area.
+    pub density_per_m2: f64,
+    /// Standard deviation of the isotropic Gaussian position noise (m).
+    pub noise_sigma_m: f64,
+    /// Share of points that are mismatches, displaced along the viewing ray.
+    pub outlier_fraction: f64,
+    /// Largest displacement of an outlier along its viewing ray (m).
+    pub outlier_range_m: f64,
+    /// Flying height of the camera stations above the water level (m).
+    pub altitude_m: f64,
+    /// Nadir stations on a grid over the area: this many along each plan axis.
+    pub nadir_grid: u32,
+    /// Oblique stations on a ring around the area.
+    pub oblique_stations: u32,
+    /// Tilt of the oblique views from the vertical (degrees).
+    pub oblique_tilt_deg: f64,
+    /// A surface is matched only where it faces a station by more than this angle
+    /// from grazing (degrees): 90 = head-on only, 0 = any.
+    pub min_view_elevation_deg: f64,
+    /// Stations that must see a point for it to be reconstructed.
+    pub min_views: u32,
+    /// Rays cast per target point before thinning to the density.
+    pub oversample: f64,
+}
+
+impl Default for UavProfile {
+    fn default() -> Self {
+        UavProfile {
+            density_per_m2: 500.0,
+            noise_sigma_m: 0.015,
+            outlier_fraction: 0.02,
+            outlier_range_m: 0.3,
+            altitude_m: 35.0,
+            nadir_grid: 3,
+            oblique_stations: 6,
+            oblique_tilt_deg: 40.0,
+            min_view_elevation_deg: 10.0,
+            min_views: 2,
+            oversample: 2.0,
+        }
+    }
+}
+
+/// Multibeam echo-sounder simulation parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MbesProfile {
+    /// Target mean point density, points per m² of occupied plan area.
+    pub density_per_m2: f64,
+    /// Position noise at the water surface (m, standard deviation, isotropic).
+    pub noise_sigma_m: f64,
+    /// Growth of the noise with depth below the water level (m per m of depth):
+    /// σ(d) = noise_sigma_m + noise_per_depth · d, 0.01 + 0.003 · 10 = 0.04 m at 10 m.
+    pub noise_per_depth: f64,
+    /// Share of points that are spikes (multipath, fish, bubbles).
+    pub outlier_fraction: f64,
+    /// Largest range error of a spike (m).
+    pub outlier_range_m: f64,
+    /// Half opening of the swath about the head's axis (degrees).
+    pub swath_half_angle_deg: f64,
+    /// Tilt of the head towards the breakwater (+y) from the vertical (degrees), so that
+    /// the swath reaches up the slope towards the water line, as breakwater surveys do.
+    pub head_tilt_deg: f64,
+    /// Beam width (degrees): each sounding is the mean range over its footprint.
+    pub beam_width_deg: f64,
+    /// Sub-rays averaged per sounding to model the footprint.
+    pub footprint_rays: u32,
+    /// Transducer depth below the water level (m).
+    pub draft_m: f64,
+    /// Ship tracks run along the breakwater (x) where the water is at least this deep (m).
+    pub min_track_depth_m: f64,
+    /// Spacing of the ship tracks across the breakwater (m).
+    pub track_spacing_m: f64,
+    /// Number of ship tracks.
+    pub tracks: u32,
+    /// Soundings cast per target point before thinning to the density.
+    pub oversample: f64,
+}
+
+impl Default for MbesProfile {
+    fn default() -> Self {
+        MbesProfile {
+            density_per_m2: 300.0,
+            noise_sigma_m: 0.01,
+            noise_per_depth: 0.003,
+            outlier_fraction: 0.01,
+            outlier_range_m: 0.5,
+            swath_half_angle_deg: 60.0,
+            head_tilt_deg: 25.0,
+            beam_width_deg: 1.0,
+            footprint_rays: 3,
+            draft_m: 0.5,
+            min_track_depth_m: 2.0,
+            track_spacing_m: 3.0,
+            tracks: 2,
+            oversample: 2.0,
+        }
+    }
+}
+
+impl MbesProfile {
+    /// Noise σ (m) at `depth` metres below the water level.
+    pub fn sigma_at_depth(&self, depth: f64) -> f64 {
+        self.noise_sigma_m + self.noise_per_depth * depth.max(0.0)
+    }
+}
+
+/// Both sensors' parameters and the water level.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SensorProfile {
+    /// Water level, scene z (m). UAV points lie above it, MBES points below.
+    pub water_level_m: f64,
+    /// UAV photogrammetry.
+    pub uav: UavProfile,
+    /// Multibeam echo-sounder.
+    pub mbes: MbesProfile,
+}
+
+/// A profile file that could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ProfileError {
+    /// Unreadable file.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Bad TOML or an unknown key.
+    #[error("{path}: {message}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// What toml said.
+        message: String,
+    },
+    /// A value out of its range.
+    #[error("{path}: {message}")]
+    Range {
+        /// The file.
+        path: String,
+        /// Which value and why.
+        message: String,
+    },
+}
+
+impl SensorProfile {
+    /// Reads a profile file; keys left out keep their defaults.
+    pub fn read(path: &Path) -> Result<SensorProfile, ProfileError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ProfileError::Io { path: path.display().to_string(), source })?;
+        let profile: SensorProfile = toml::from_str(&text)
+            .map_err(|e| ProfileError::Parse { path: path.display().to_string(), message: e.to_string() })?;
+        profile
+            .validate()
+            .map_err(|message| ProfileError::Range { path: path.display().to_string(), message })?;
+        Ok(profile)
+    }
+
+    /// Checks every value is in its range; `Err` names the key.
+    pub fn validate(&self) -> Result<(), String> {
+        let u = &self.uav;
+        let m = &self.mbes;
+        let positive = [
+            ("uav.density_per_m2", u.density_per_m2),
+            ("uav.altitude_m", u.altitude_m),
+            ("uav.oversample", u.oversample),
+            ("mbes.density_per_m2", m.density_per_m2),
+            ("mbes.beam_width_deg", m.beam_width_deg),
+            ("mbes.track_spacing_m", m.track_spacing_m),
+            ("mbes.oversample", m.oversample),
+        ];
+        for (key, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{key} must be a positive number, not {v}"));
+            }
+        }
+        let non_negative = [
+            ("uav.noise_sigma_m", u.noise_sigma_m),
+            ("uav.outlier_range_m", u.outlier_range_m),
+            ("mbes.noise_sigma_m", m.noise_sigma_m),
+            ("mbes.noise_per_depth", m.noise_per_depth),
+            ("mbes.outlier_range_m", m.outlier_range_m),
+            ("mbes.draft_m", m.draft_m),
+            ("mbes.min_track_depth_m", m.min_track_depth_m),
+        ];
+        for (key, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{key} must be ≥ 0, not {v}"));
+            }
+        }
+        for (key, v) in [("uav.outlier_fraction", u.outlier_fraction), ("mbes.outlier_fraction", m.outlier_fraction)] {
+            if !(0.0..0.5).contains(&v) {
+                return Err(format!("{key} must be in [0, 0.5), not {v}"));
+            }
+        }
+        if !(0.0..90.0).contains(&u.oblique_tilt_deg) {
+            return Err(format!("uav.oblique_tilt_deg must be in [0, 90), not {}", u.oblique_tilt_deg));
+        }
+        if !(0.0..90.0).contains(&u.min_view_elevation_deg) {
+            return Err(format!("uav.min_view_elevation_deg must be in [0, 90), not {}", u.min_view_elevation_deg));
+        }
+        if !(0.0 < m.swath_half_angle_deg && m.swath_half_angle_deg < 85.0) {
+            return Err(format!("mbes.swath_half_angle_deg must be in (0, 85), not {}", m.swath_half_angle_deg));
+        }
+        if !(0.0..=45.0).contains(&m.head_tilt_deg) {
+            return Err(format!("mbes.head_tilt_deg must be in [0, 45], not {}", m.head_tilt_deg));
+        }
+        if u.nadir_grid == 0 && u.oblique_stations == 0 {
+            return Err("uav needs at least one station (nadir_grid or oblique_stations)".into());
+        }
+        if u.min_views == 0 || u.min_views as usize > (u.nadir_grid * u.nadir_grid + u.oblique_stations) as usize {
+            return Err(format!("uav.min_views must be between 1 and the number of stations, not {}", u.min_views));
+        }
+        if m.tracks == 0 || m.footprint_rays == 0 {
+            return Err("mbes.tracks and mbes.footprint_rays must be at least 1".into());
+        }
+        if !self.water_level_m.is_finite() {
+            return Err("water_level_m must be finite".into());
+        }
+        Ok(())
+    }
+
+    /// The profile as TOML, with the defaults' documentation as comments.
+    pub fn to_toml(&self) -> String {
+        let body = toml::to_string_pretty(self).unwrap_or_default();
+        format!(
+            "# blockscan sensor profile. Units: metres, degrees, points per m² of occupied plan area.\n\
+             # Keys left out keep their defaults; see `blockscan synth --help`.\n{body}"
+        )
+    }
+}
