@@ -70,8 +70,14 @@ pub fn render(points: &[Vec3], colors: &[[u8; 3]], options: &RenderOptions) -> R
     let px = if options.point_px > 0 {
         options.point_px
     } else {
-        let screen_area = (umax - umin) * (vmax - vmin) * scale * scale;
-        ((screen_area / points.len() as f32).sqrt() * 1.3).clamp(1.0, 8.0).round() as u32
+        // Mean spacing over the screen area the points cover (8 px cells), so that
+        // sparse outskirts do not inflate the splats of the dense parts.
+        let cells: std::collections::HashSet<(i32, i32)> = projected
+            .iter()
+            .map(|&(u, v, _)| (((u - umin) * scale / 8.0) as i32, ((v - vmin) * scale / 8.0) as i32))
+            .collect();
+        let screen_area = cells.len() as f32 * 64.0;
+        ((screen_area / points.len() as f32).sqrt() * 1.2).clamp(1.0, 8.0).round() as u32
     };
     let n = (w * h) as usize;
     let mut depth = vec![f32::INFINITY; n];

@@ -50,6 +50,9 @@ pub enum BenchCommand {
         /// Placement.
         #[arg(long, value_enum, default_value_t = crate::synth::Placement::Random)]
         placement: crate::synth::Placement,
+        /// Sensor profile TOML (default: the built-in profiles).
+        #[arg(long)]
+        profile: Option<PathBuf>,
         /// Keep the scenes in this folder (else a temporary one).
         #[arg(long)]
         keep: Option<PathBuf>,
@@ -70,8 +73,8 @@ struct ReadResult {
 /// Runs `blockscan bench`.
 pub fn run(args: BenchArgs) -> Result<()> {
     match args.command {
-        BenchCommand::Synth { blocks, scenes, seed, catalog, types, placement, keep, json } => {
-            super::bench_synth::run(super::bench_synth::Options { blocks, scenes, seed, catalog, types, placement, keep, json })
+        BenchCommand::Synth { blocks, scenes, seed, catalog, types, placement, profile, keep, json } => {
+            super::bench_synth::run(super::bench_synth::Options { blocks, scenes, seed, catalog, types, placement, profile, keep, json })
         }
         BenchCommand::Read { files, repeat, json } => {
             let mut results = Vec::new();

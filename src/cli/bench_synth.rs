@@ -25,6 +25,8 @@ pub struct Options {
     pub types: String,
     /// Placement.
     pub placement: Placement,
+    /// Sensor profile file.
+    pub profile: Option<PathBuf>,
     /// Where to keep the scenes.
     pub keep: Option<PathBuf>,
     /// JSON output.
@@ -63,6 +65,10 @@ pub fn run(o: Options) -> Result<()> {
         types: super::synth::parse_types(&o.types)?,
         blocks: o.blocks,
         placement: o.placement,
+        profile: match &o.profile {
+            Some(p) => crate::synth::SensorProfile::read(p)?,
+            None => crate::synth::SensorProfile::default(),
+        },
         ..SynthConfig::default()
     };
     let cref = o.catalog.display().to_string();

@@ -40,6 +40,9 @@ pub struct SynthArgs {
     /// Under-layer crest height (m, scene z).
     #[arg(long, default_value_t = 1.5, allow_hyphen_values = true)]
     pub crest_z: f64,
+    /// Ground height of a loose pile (`--layout pile`; m, scene z).
+    #[arg(long, default_value_t = 0.5, allow_hyphen_values = true)]
+    pub ground_z: f64,
     /// Sensors measuring each scene.
     #[arg(long, value_enum, default_value_t = Sensors::Both)]
     pub sensor: Sensors,
@@ -61,7 +64,7 @@ pub struct SynthArgs {
     /// Write each sensor to its own file (`NAME_uav.ply`, `NAME_mbes.xyz`).
     #[arg(long)]
     pub split_sensors: bool,
-    /// File name stem of the scenes (`scene` → scene_0000.ply ...).
+    /// File name stem of the scenes (`scene` → scene_0000.ply ...; a single scene is just `scene.ply`).
     #[arg(long, default_value = "scene")]
     pub name: String,
     /// Print the sensor profile in use as TOML and exit.
@@ -144,6 +147,7 @@ pub fn config_from(args: &SynthArgs) -> Result<SynthConfig> {
         slope_run: parse_slope(&args.slope)?,
         toe_z: args.toe_z,
         crest_z: args.crest_z,
+        pile_ground_z: args.ground_z,
         sensors: args.sensor,
         profile,
         origin: origin.to_array(),
@@ -202,7 +206,7 @@ pub fn run(args: SynthArgs) -> Result<()> {
         .map(|i| {
             let seed = scene_seed(args.seed, i as u64);
             let scene = make_scene(&catalog, &config, seed)?;
-            let name = format!("{}_{:0digits$}", args.name, i);
+            let name = if args.scenes == 1 { args.name.clone() } else { format!("{}_{:0digits$}", args.name, i) };
             let entry = write_scene(&scene, &catalog, &cref, &args.out, &name, origin, WriteOptions { split_sensors: args.split_sensors })?;
             bar.inc(1);
             Ok(entry)

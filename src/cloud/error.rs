@@ -4,12 +4,12 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum CloudError {
     /// The operating system refused to open, read or write the file.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {cause}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// The underlying error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The content is malformed; `place` names where (line, byte offset, point index).
     #[error("{}: {place}: {message}", path.display())]
@@ -47,7 +47,7 @@ pub enum CloudError {
 
 impl CloudError {
     pub(crate) fn io(path: &Path, source: std::io::Error) -> CloudError {
-        CloudError::Io { path: path.to_path_buf(), source }
+        CloudError::Io { path: path.to_path_buf(), cause: source }
     }
 
     pub(crate) fn parse(path: &Path, place: impl Into<String>, message: impl Into<String>) -> CloudError {

@@ -32,7 +32,7 @@ pub fn write_plan_csv(path: &Path, plan: &Plan) -> Result<(), PlanError> {
         }
         Ok(())
     })
-    .map_err(|source| PlanError::Io { path: path.to_path_buf(), source })
+    .map_err(|source| PlanError::Io { path: path.to_path_buf(), cause: source })
 }
 
 fn csv_field(s: &str) -> String {
@@ -41,7 +41,7 @@ fn csv_field(s: &str) -> String {
 
 /// Reads a plan CSV written by [`write_plan_csv`] (the rotation comes from the quaternion).
 pub fn read_plan_csv(path: &Path) -> Result<Plan, PlanError> {
-    let text = std::fs::read_to_string(path).map_err(|source| PlanError::Io { path: path.to_path_buf(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| PlanError::Io { path: path.to_path_buf(), cause: source })?;
     let err = |line: usize, message: String| PlanError::Parse { path: path.to_path_buf(), place: format!("line {line}"), message };
     let mut lines = text.lines().enumerate();
     match lines.next() {

@@ -145,3 +145,44 @@ fn robust_sigma(mut d: Vec<f64>) -> f64 {
     d.sort_by(f64::total_cmp);
     d[d.len() / 2] / 0.674_49
 }
+
+/// The deepest interpenetration between two placed blocks: the largest depth of a
+/// surface sample of one block inside the mesh of another (m), and the pair (instance
+/// ids). Pairs farther apart than their half diameters are skipped.
+pub fn max_interpenetration(types: &[&crate::catalog::BlockType], blocks: &[super::PlacedBlock]) -> Result<(f64, Option<(usize, usize)>)> {
+    use parry3d::query::PointQuery;
+    use parry3d::shape::{TriMesh, TriMeshFlags};
+    let meshes: Vec<TriMesh> = types
+        .iter()
+        .map(|t| {
+            TriMesh::with_flags(t.mesh.vertices.clone(), t.mesh.triangles.clone(), TriMeshFlags::ORIENTED)
+                .map_err(|e| anyhow::anyhow!("block {}: {e}", t.name))
+        })
+        .collect::<Result<_>>()?;
+    let pairs: Vec<(usize, usize)> = (0..blocks.len())
+        .flat_map(|i| (0..blocks.len()).filter(move |&j| j != i).map(move |j| (i, j)))
+        .filter(|&(i, j)| {
+            let (a, b) = (&blocks[i], &blocks[j]);
+            let reach = 0.5 * (types[a.type_index].diameter + types[b.type_index].diameter) as f32;
+            a.translation.distance(b.translation) < reach
+        })
+        .collect();
+    let worst = pairs
+        .par_iter()
+        .map(|&(i, j)| {
+            let (a, b) = (&blocks[i], &blocks[j]);
+            let mesh_b = &meshes[b.type_index];
+            let mut deepest = 0.0f64;
+            for (p, _) in &types[a.type_index].samples {
+                let world = a.world_from_block(*p);
+                let in_b = b.rotation.inverse() * (world - b.translation);
+                let proj = mesh_b.project_local_point(in_b, false);
+                if proj.is_inside {
+                    deepest = deepest.max(proj.point.distance(in_b) as f64);
+                }
+            }
+            (deepest, (i + 1, j + 1))
+        })
+        .reduce(|| (0.0, (0, 0)), |x, y| if y.0 > x.0 { y } else { x });
+    Ok(if worst.1 == (0, 0) { (0.0, None) } else { (worst.0, Some(worst.1)) })
+}

@@ -1,6 +1,6 @@
 //! Multibeam echo-sounder: swaths of beams within ±60° of the vertical from ship tracks
 //! along the breakwater; soundings only below the water level; footprint blur (each
-//! sounding is the mean range over its beam) and position noise that grows with depth.
+//! sounding is the centroid of the returns within its beam) and position noise that grows with depth.
 //! The noise is isotropic with σ(d) = σ0 + k·d, a simplification of the total propagated
 //! uncertainty sonar surveys are specified by; it is what `blockscan bench synth` measures back
 //! from the written clouds (as the scatter normal to the block surfaces).
@@ -68,25 +68,25 @@ pub fn simulate(
                     if centre.point.z >= water_level || !area.contains(centre.point) {
                         continue;
                     }
-                    // Footprint: the mean range of a few rays within the beam.
-                    let mut sum = centre.range;
+                    // Footprint: the sounding is the centroid of the returns within the beam,
+                    // exact on flat faces, blurred over edges and between blocks.
+                    let mut sum = centre.point;
                     let mut n = 1.0;
                     for _ in 1..profile.footprint_rays {
                         let d = jitter_direction(&mut rng, dir, beam_half);
                         if let Some(h) = mesh.cast(ship, d, 200.0) {
-                            sum += h.range;
+                            sum += h.point;
                             n += 1.0;
                         }
                     }
+                    let mut p = sum / n;
                     let depth = (water_level - centre.point.z) as f64;
-                    let mut range = sum / n;
                     if rng.random::<f64>() < profile.outlier_fraction {
                         let r = profile.outlier_range_m as f32;
-                        range += rng.random_range(-r..r);
+                        p += dir * rng.random_range(-r..r);
                     }
                     let sigma = profile.sigma_at_depth(depth) as f32;
-                    let noise = Vec3::new(gaussian(&mut rng), gaussian(&mut rng), gaussian(&mut rng)) * sigma;
-                    let p = ship + dir * range + noise;
+                    p += Vec3::new(gaussian(&mut rng), gaussian(&mut rng), gaussian(&mut rng)) * sigma;
                     if p.z >= water_level {
                         continue;
                     }

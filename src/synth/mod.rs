@@ -82,6 +82,8 @@ pub struct SynthConfig {
     pub crest_z: f64,
     /// Under-layer roughness amplitude (m).
     pub roughness_m: f64,
+    /// Ground height of a loose pile (m, scene z).
+    pub pile_ground_z: f64,
     /// Sensors.
     pub sensors: Sensors,
     /// Sensor parameters.
@@ -101,6 +103,7 @@ impl Default for SynthConfig {
             toe_z: -3.0,
             crest_z: 1.5,
             roughness_m: 0.12,
+            pile_ground_z: 0.5,
             sensors: Sensors::Both,
             profile: SensorProfile::default(),
             origin: [0.0; 3],
@@ -228,10 +231,12 @@ pub fn section_for(config: &SynthConfig, types: &[&BlockType], weights: &[f64], 
         seed,
     };
     if s.flat {
+        s.toe_z = config.pile_ground_z;
+        s.crest_z = config.pile_ground_z;
         // A heap spreads over roughly twice the area of a two-layer carpet.
         s.length_m = (2.0 * slope_area).sqrt().max(3.0 * h);
     } else {
-        s.length_m = (slope_area / s.surface_width_m()).max(2.5 * h);
+        s.length_m = (slope_area / s.surface_width_m()).max(1.8 * h);
     }
     s
 }

@@ -74,9 +74,9 @@ pub struct MbesProfile {
     /// Tilt of the head towards the breakwater (+y) from the vertical (degrees), so that
     /// the swath reaches up the slope towards the water line, as breakwater surveys do.
     pub head_tilt_deg: f64,
-    /// Beam width (degrees): each sounding is the mean range over its footprint.
+    /// Beam width (degrees): each sounding is the centroid of the returns in its footprint.
     pub beam_width_deg: f64,
-    /// Sub-rays averaged per sounding to model the footprint.
+    /// Rays per sounding whose returns are averaged to model the footprint.
     pub footprint_rays: u32,
     /// Transducer depth below the water level (m).
     pub draft_m: f64,
@@ -100,12 +100,12 @@ impl Default for MbesProfile {
             outlier_range_m: 0.5,
             swath_half_angle_deg: 60.0,
             head_tilt_deg: 25.0,
-            beam_width_deg: 1.0,
+            beam_width_deg: 0.5,
             footprint_rays: 3,
             draft_m: 0.5,
             min_track_depth_m: 2.0,
-            track_spacing_m: 3.0,
-            tracks: 2,
+            track_spacing_m: 4.0,
+            tracks: 3,
             oversample: 2.0,
         }
     }
@@ -134,12 +134,12 @@ pub struct SensorProfile {
 #[derive(Debug, thiserror::Error)]
 pub enum ProfileError {
     /// Unreadable file.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: String,
         /// Why.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// Bad TOML or an unknown key.
     #[error("{path}: {message}")]
@@ -163,7 +163,7 @@ impl SensorProfile {
     /// Reads a profile file; keys left out keep their defaults.
     pub fn read(path: &Path) -> Result<SensorProfile, ProfileError> {
         let text = std::fs::read_to_string(path)
-            .map_err(|source| ProfileError::Io { path: path.display().to_string(), source })?;
+            .map_err(|cause| ProfileError::Io { path: path.display().to_string(), cause })?;
         let profile: SensorProfile = toml::from_str(&text)
             .map_err(|e| ProfileError::Parse { path: path.display().to_string(), message: e.to_string() })?;
         profile

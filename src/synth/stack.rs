@@ -104,7 +104,9 @@ impl World {
             (Vector::new(0.5 * l, -t, cz), Vector::new(0.5 * l + 2.0, t, hz)),
             (Vector::new(0.5 * l, w + t, cz), Vector::new(0.5 * l + 2.0, t, hz)),
         ];
-        for (centre, half) in walls {
+        // Loose piles spread freely; blocks rolling off the ground are removed as lost.
+        let walls = if section.flat { &walls[..0] } else { &walls[..] };
+        for &(centre, half) in walls {
             physics.colliders.insert(ColliderBuilder::cuboid(half.x, half.y, half.z).translation(centre).friction(0.3).build());
         }
         World { physics, bodies: Vec::new(), steps: 0 }
@@ -329,9 +331,17 @@ fn drop_point(
     let (l, w) = (section.length_m as f32, section.width_m() as f32);
     let m = 0.35 * h;
     let mut best = (f32::INFINITY, Vec3::ZERO);
-    for _ in 0..12 {
-        let x = rng.random_range(m..(l - m).max(m + 1e-3));
-        let y = rng.random_range(m..(w - m).max(m + 1e-3));
+    // A pile: dropped around its centre, one try; a layer: the thinnest of 12 tries.
+    let tries = if section.flat { 1 } else { 12 };
+    for _ in 0..tries {
+        let (x, y) = if section.flat {
+            let s = l / 7.0;
+            let x = (0.5 * l + s * super::sensor::gaussian(rng)).clamp(m, l - m);
+            let y = (0.5 * w + s * super::sensor::gaussian(rng)).clamp(m, w - m);
+            (x, y)
+        } else {
+            (rng.random_range(m..(l - m).max(m + 1e-3)), rng.random_range(m..(w - m).max(m + 1e-3)))
+        };
         let crowd: f32 = existing
             .iter()
             .chain(spawned)

@@ -92,7 +92,8 @@ fn write_xyz(path: &Path, origin: DVec3, cloud: &Cloud) -> std::io::Result<()> {
     })
 }
 
-/// Writes one scene into `dir` as `NAME.ply` (or per-sensor files) and `NAME.truth.json`.
+/// Writes one scene into `dir` as `NAME.ply` and `NAME.truth.json`, or per sensor as
+/// `NAME_uav.ply`, `NAME_mbes.xyz` and `NAME_truth.json`.
 pub fn write_scene(
     scene: &SynthScene,
     catalog: &Catalog,
@@ -132,7 +133,8 @@ pub fn write_scene(
         write_ply(&dir.join(&file), origin, &scene_cloud(scene, None))?;
         clouds.push(file);
     }
-    let truth = format!("{name}.truth.json");
+    // Split files are all `NAME_*`; a single cloud sits beside `NAME.truth.json`.
+    let truth = if options.split_sensors { format!("{name}_truth.json") } else { format!("{name}.truth.json") };
     write_plan(&dir.join(&truth), &scene.truth_plan(catalog, catalog_ref, origin))?;
     Ok(SceneEntry {
         name: name.to_string(),

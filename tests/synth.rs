@@ -1,0 +1,157 @@
+//! Synthetic scenes: physics stacking, sensor simulation, output files.
+
+use blockscan::catalog::Catalog;
+use blockscan::cloud::{Input, Scene};
+use blockscan::plan::read_plan;
+use blockscan::synth::check::{check_scene, max_interpenetration};
+use blockscan::synth::write::{WriteOptions, read_manifest, write_scene};
+use blockscan::synth::{Layout, Placement, Sensors, SynthConfig, make_scene};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn catalog() -> Catalog {
+    Catalog::load(Path::new("assets/blocks/catalog.toml")).expect("shipped catalog")
+}
+
+fn config(blocks: usize, placement: Placement) -> SynthConfig {
+    SynthConfig { blocks, placement, ..SynthConfig::default() }
+}
+
+fn bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_blockscan"))
+}
+
+#[test]
+fn settled_blocks_do_not_interpenetrate() {
+    let cat = catalog();
+    for placement in [Placement::Random, Placement::Crane] {
+        let cfg = config(24, placement);
+        let scene = make_scene(&cat, &cfg, 7).expect("scene");
+        assert!(scene.blocks.len() >= 20, "{placement:?}: only {} of 24 blocks stayed", scene.blocks.len());
+        let types: Vec<_> = cfg.types.iter().map(|(n, _)| cat.get(n).expect("type")).collect();
+        let (depth, pair) = max_interpenetration(&types, &scene.blocks).expect("check");
+        assert!(depth <= 0.01, "{placement:?}: blocks {pair:?} interpenetrate by {:.1} mm", depth * 1e3);
+        // The blocks rest on each other: a pile, not a scatter.
+        let mean_z = scene.blocks.iter().map(|b| b.translation.z).sum::<f32>() / scene.blocks.len() as f32;
+        assert!(mean_z > cfg.toe_z as f32, "{placement:?}: blocks sank below the toe");
+    }
+}
+
+#[test]
+fn same_seed_same_scene_other_seed_other_scene() {
+    let cat = catalog();
+    let cfg = config(10, Placement::Random);
+    let a = make_scene(&cat, &cfg, 3).expect("scene");
+    let b = make_scene(&cat, &cfg, 3).expect("scene");
+    assert_eq!(a.blocks, b.blocks);
+    assert_eq!(a.points, b.points);
+    let c = make_scene(&cat, &cfg, 4).expect("scene");
+    assert_ne!(a.blocks, c.blocks);
+}
+
+#[test]
+fn density_and_noise_match_the_profile() {
+    let cat = catalog();
+    let mut cfg = config(20, Placement::Random);
+    // The random noise model alone: footprint blur (the centroid of several returns per
+    // beam) adds a systematic scatter over edges on top of it; `bench synth` reports both.
+    cfg.profile.mbes.footprint_rays = 1;
+    let scene = make_scene(&cat, &cfg, 11).expect("scene");
+    let dir = tempfile::tempdir().expect("tmp");
+    let entry = write_scene(&scene, &cat, "catalog.toml", dir.path(), "s", glam::DVec3::ZERO, WriteOptions::default())
+        .expect("write");
+    let cloud = dir.path().join(&entry.clouds[0]);
+    let checks = check_scene(&cat, &[cloud.as_path()], &dir.path().join(&entry.truth), &cfg.profile).expect("check");
+    assert_eq!(checks.len(), 2, "both sensors");
+    for c in &checks {
+        let rel = c.density_per_m2 / c.profile_density_per_m2 - 1.0;
+        assert!(rel.abs() <= 0.10, "{}: density {:.0} vs {:.0}", c.sensor, c.density_per_m2, c.profile_density_per_m2);
+        assert!(!c.noise.is_empty(), "{}: no noise figures", c.sensor);
+        for n in &c.noise {
+            let rel = n.measured_sigma_m / n.profile_sigma_m - 1.0;
+            assert!(rel.abs() <= 0.10, "{} at {:?} m: σ {:.4} vs {:.4}", c.sensor, n.depth_m, n.measured_sigma_m, n.profile_sigma_m);
+        }
+    }
+    // UAV points lie above the water, MBES points below (up to noise and spikes).
+    let (s, _) = Scene::read(&[Input { path: cloud, sensor: None }]).expect("read back");
+    let sensor = s.clouds[0].field("sensor").expect("sensor field");
+    let mut wrong = 0;
+    for (i, p) in s.clouds[0].points.iter().enumerate() {
+        let z = s.origin.z + p.z as f64;
+        let code = sensor.values.get_f64(i).unwrap_or(-1.0) as i32;
+        if (code == 0 && z < -0.1) || (code == 1 && z > 0.1) {
+            wrong += 1;
+        }
+    }
+    assert!(wrong * 100 < s.clouds[0].len(), "{wrong} points on the wrong side of the water level");
+}
+
+#[test]
+fn pile_and_single_sensor_scenes() {
+    let cat = catalog();
+    let cfg = SynthConfig {
+        blocks: 12,
+        layout: Layout::Pile,
+        sensors: Sensors::Uav,
+        types: vec![("DL5".into(), 1.0), ("TP4".into(), 1.0)],
+        ..SynthConfig::default()
+    };
+    let scene = make_scene(&cat, &cfg, 5).expect("pile");
+    assert!(scene.points.iter().all(|p| p.sensor == blockscan::cloud::Sensor::Uav));
+    assert!(scene.blocks.len() >= 10);
+    let visible = (1..=scene.blocks.len() as i32).filter(|id| scene.points.iter().any(|p| p.instance == *id)).count();
+    assert!(visible * 10 >= scene.blocks.len() * 7, "only {visible} blocks seen from the air");
+}
+
+#[test]
+fn synth_command_writes_scenes_truth_and_manifest() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let out = dir.path().join("set");
+    let status = Command::new(bin())
+        .args(["synth", "--blocks", "8", "--scenes", "2", "--seed", "9", "--origin", "531250,3912480,0", "--out"])
+        .arg(&out)
+        .status()
+        .expect("run");
+    assert!(status.success());
+    let (manifest, base) = read_manifest(&out.join("manifest.json")).expect("manifest");
+    assert_eq!(manifest.scenes.len(), 2);
+    assert_ne!(manifest.scenes[0].seed, manifest.scenes[1].seed);
+    for s in &manifest.scenes {
+        let plan = read_plan(&base.join(&s.truth)).expect("truth");
+        plan.validate().expect("valid truth");
+        assert_eq!(plan.blocks.len(), s.blocks);
+        assert!(plan.blocks.iter().all(|b| b.position[0] > 531000.0), "survey coordinates");
+        let (scene, _) = Scene::read(&[Input { path: base.join(&s.clouds[0]), sensor: None }]).expect("cloud");
+        let cloud = &scene.clouds[0];
+        assert_eq!(cloud.len(), s.uav_points + s.mbes_points);
+        let inst = cloud.field("instance").expect("instance");
+        for i in 0..cloud.len() {
+            let id = inst.values.get_f64(i).unwrap_or(-2.0) as i64;
+            assert!(id == -1 || plan.block(id as u32).is_some(), "label {id} not in the truth");
+        }
+        assert!((scene.origin.x - 531250.0).abs() < 100.0);
+    }
+}
+
+#[test]
+fn synth_command_reports_bad_arguments() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let run = |args: &[&str]| {
+        let o = Command::new(bin()).arg("synth").args(args).arg("--out").arg(dir.path().join("x")).output().expect("run");
+        assert!(!o.status.success(), "{args:?} should fail");
+        String::from_utf8_lossy(&o.stderr).to_string()
+    };
+    let e = run(&["--types", "TP4,XX9"]);
+    assert!(e.contains("XX9") && e.contains("catalog.toml"), "{e}");
+    let profile = dir.path().join("p.toml");
+    std::fs::write(&profile, "[uav]\ndensity_per_m2 = -5\n").expect("write");
+    let e = run(&["--profile", profile.to_str().expect("utf8")]);
+    assert!(e.contains("p.toml") && e.contains("density_per_m2"), "{e}");
+    std::fs::write(&profile, "[uav]\ndensty = 5\n").expect("write");
+    let e = run(&["--profile", profile.to_str().expect("utf8")]);
+    assert!(e.contains("p.toml") && e.contains("densty"), "{e}");
+    let e = run(&["--slope", "steep"]);
+    assert!(e.contains("--slope"), "{e}");
+    let e = run(&["--origin", "1,2"]);
+    assert!(e.contains("--origin"), "{e}");
+}
