@@ -45,6 +45,7 @@ struct SceneTiming {
     steps: usize,
     unsettled_batches: usize,
     lost: usize,
+    max_interpenetration_mm: f64,
 }
 
 /// Runs the benchmark.
@@ -91,6 +92,10 @@ pub fn run(o: Options) -> Result<()> {
         let t1 = Instant::now();
         let entry = write_scene(&scene, &catalog, &cref, &dir, &name, glam::DVec3::ZERO, WriteOptions::default())?;
         let write_s = t1.elapsed().as_secs_f64();
+        let total_s = t0.elapsed().as_secs_f64();
+        let types: Vec<&crate::catalog::BlockType> =
+            config.types.iter().filter_map(|(n, _)| catalog.get(n)).collect();
+        let (pen, _) = crate::synth::check::max_interpenetration(&types, &scene.blocks)?;
         timings.push(SceneTiming {
             seed,
             blocks: scene.blocks.len(),
@@ -98,10 +103,11 @@ pub fn run(o: Options) -> Result<()> {
             stack_s: scene.times.stack_s,
             measure_s: scene.times.measure_s,
             write_s,
-            total_s: t0.elapsed().as_secs_f64(),
+            total_s,
             steps: scene.stack.steps,
             unsettled_batches: scene.stack.unsettled_batches,
             lost: scene.stack.lost,
+            max_interpenetration_mm: pen * 1e3,
         });
         let clouds: Vec<PathBuf> = entry.clouds.iter().map(|c| dir.join(c)).collect();
         let refs: Vec<&std::path::Path> = clouds.iter().map(|p| p.as_path()).collect();
@@ -129,12 +135,13 @@ pub fn run(o: Options) -> Result<()> {
         return Ok(());
     }
     println!("collider decomposition (once per type and process): {decompose_s:.2} s\n");
-    println!("| scene seed | blocks | points | stack s | measure s | write s | total s | steps | unsettled | lost |");
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("| scene seed | blocks | points | stack s | measure s | write s | total s | steps | unsettled | lost | max overlap mm |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for t in &timings {
         println!(
-            "| {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} |",
-            t.seed, t.blocks, t.points, t.stack_s, t.measure_s, t.write_s, t.total_s, t.steps, t.unsettled_batches, t.lost
+            "| {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {:.1} |",
+            t.seed, t.blocks, t.points, t.stack_s, t.measure_s, t.write_s, t.total_s, t.steps, t.unsettled_batches, t.lost,
+            t.max_interpenetration_mm
         );
     }
     println!(
