@@ -12,4 +12,5 @@ pub mod fs;
 pub mod geom;
 pub mod plan;
 pub mod preview;
+pub mod segment;
 pub mod synth;

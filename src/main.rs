@@ -21,6 +21,9 @@ enum Command {
     Blocks(cli::blocks::BlocksArgs),
     /// Synthetic breakwater scenes: physics stacking, UAV/MBES simulation, truth plans.
     Synth(cli::synth::SynthArgs),
+    /// Train the segmentation network on synthetic scenes.
+    #[cfg(feature = "learn")]
+    Train(cli::train::TrainArgs),
     /// Picture of clouds (top or oblique view) as PNG, without a display.
     Render(cli::render::RenderArgs),
     /// Compare a plan with a truth plan: segmentation, pose, detection, type metrics.
@@ -37,6 +40,8 @@ fn main() -> std::process::ExitCode {
         Command::Blocks(a) => cli::blocks::run(a),
         Command::Synth(a) => cli::synth::run(a),
         Command::Render(a) => cli::render::run(a),
+        #[cfg(feature = "learn")]
+        Command::Train(a) => cli::train::run(a),
         Command::Eval(a) => cli::eval::run(a),
         Command::Bench(a) => cli::bench::run(a),
     };

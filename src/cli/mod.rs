@@ -9,6 +9,8 @@ pub mod eval;
 pub mod info;
 pub mod render;
 pub mod synth;
+#[cfg(feature = "learn")]
+pub mod train;
 
 use crate::cloud::{Input, Sensor};
 use std::path::PathBuf;

@@ -184,7 +184,10 @@ impl SynthScene {
     }
 }
 
-fn resolve_types<'c>(catalog: &'c Catalog, config: &SynthConfig) -> Result<(Vec<&'c BlockType>, Vec<i32>, Vec<f64>), SynthError> {
+/// The configured types: the catalog entries, their catalog indices and their weights.
+type ResolvedTypes<'c> = (Vec<&'c BlockType>, Vec<i32>, Vec<f64>);
+
+fn resolve_types<'c>(catalog: &'c Catalog, config: &SynthConfig) -> Result<ResolvedTypes<'c>, SynthError> {
     let mut types = Vec::new();
     let mut codes = Vec::new();
     let mut weights = Vec::new();

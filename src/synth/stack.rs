@@ -295,7 +295,7 @@ fn crane_nodes(types: &[&BlockType], weights: &[f64], section: &Section, blocks:
         }
     }
     // Lowest rows first within a layer, so trimming removes crest nodes of the top layer.
-    nodes.sort_by(|a, b| (a.layer, a.y as i64).cmp(&(b.layer, b.y as i64)));
+    nodes.sort_by_key(|n| (n.layer, n.y as i64));
     nodes.truncate(blocks);
     nodes
 }

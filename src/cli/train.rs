@@ -1,0 +1,93 @@
+//! `blockscan train --data DIR --out MODEL_DIR`: trains the segmentation network on
+//! `blockscan synth` scenes (CPU; resumable; config and history saved beside the weights).
+
+use crate::segment::train::{TrainOptions, train};
+use crate::segment::{Backbone, SegmentConfig};
+use anyhow::Result;
+use std::path::PathBuf;
+
+/// Arguments of `blockscan train`.
+#[derive(clap::Args, Debug)]
+pub struct TrainArgs {
+    /// A `blockscan synth` output folder (or its manifest.json).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Model folder: config.json, model.bpk, training.json.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Epochs in total.
+    #[arg(long, default_value_t = 20)]
+    pub epochs: usize,
+    /// Tiles per batch.
+    #[arg(long, default_value_t = 4)]
+    pub batch: usize,
+    /// Adam learning rate.
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f64,
+    /// Seed of shuffling, augmentation and pair sampling.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Backbone.
+    #[arg(long, value_enum, default_value_t = Backbone::EdgeConv)]
+    pub backbone: Backbone,
+    /// Points per tile.
+    #[arg(long, default_value_t = 2048)]
+    pub points: usize,
+    /// Reference block height (m); default: the mean height of the types in the set.
+    #[arg(long)]
+    pub ref_height: Option<f64>,
+    /// Share of scenes held out for validation.
+    #[arg(long, default_value_t = 0.1)]
+    pub val_fraction: f64,
+    /// Train on at most this many tiles per epoch (0 = all).
+    #[arg(long, default_value_t = 0)]
+    pub max_tiles: usize,
+    /// Continue the run saved in --out (its config wins over these options).
+    #[arg(long)]
+    pub resume: bool,
+}
+
+/// Runs `blockscan train`.
+pub fn run(args: TrainArgs) -> Result<()> {
+    let manifest = if args.data.is_dir() { args.data.join("manifest.json") } else { args.data.clone() };
+    let ref_height = match args.ref_height {
+        Some(h) => h,
+        None => mean_height(&manifest)?,
+    };
+    let config = SegmentConfig { backbone: args.backbone, points_per_tile: args.points, ref_height_m: ref_height, ..SegmentConfig::default() };
+    let options = TrainOptions {
+        data: args.data.clone(),
+        epochs: args.epochs,
+        batch: args.batch,
+        lr: args.lr,
+        seed: args.seed,
+        val_fraction: args.val_fraction,
+        max_tiles: args.max_tiles,
+    };
+    let state = train(&config, &options, &args.out, args.resume, &mut |line| println!("{line}"))?;
+    if let Some(last) = state.history.last() {
+        println!(
+            "trained {} epochs → {} (validation P {:.1} % R {:.1} %)",
+            state.history.len(),
+            args.out.display(),
+            100.0 * last.val_precision,
+            100.0 * last.val_recall
+        );
+    }
+    Ok(())
+}
+
+/// Mean height of the block types the set's truth plans use, from its catalog.
+fn mean_height(manifest: &std::path::Path) -> Result<f64> {
+    let (m, base) = crate::synth::write::read_manifest(manifest)?;
+    let catalog_path = if std::path::Path::new(&m.catalog).is_absolute() { PathBuf::from(&m.catalog) } else { base.join(&m.catalog) };
+    let catalog = crate::catalog::Catalog::load(&catalog_path)?;
+    let (mut sum, mut w) = (0.0, 0.0);
+    for (name, weight) in &m.config.types {
+        if let Some(t) = catalog.get(name) {
+            sum += t.height * weight;
+            w += weight;
+        }
+    }
+    Ok(if w > 0.0 { sum / w } else { 2.0 })
+}

@@ -1,0 +1,78 @@
+//! Network and tiling configuration, saved as `config.json` beside the weights.
+
+use serde::{Deserialize, Serialize};
+
+/// Point-feature extractor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Backbone {
+    /// DGCNN-style: three EdgeConv layers on a fixed kNN graph of the tile.
+    EdgeConv,
+    /// PointNet-style: shared per-point MLPs and a global max-pool (lighter, no neighbourhoods).
+    PointNet,
+}
+
+/// Everything that defines a model besides its weights.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SegmentConfig {
+    /// Feature extractor.
+    pub backbone: Backbone,
+    /// Neighbours per point in the EdgeConv graph.
+    pub k: usize,
+    /// Points sampled per tile.
+    pub points_per_tile: usize,
+    /// Tile side as a multiple of the reference block height.
+    pub tile_size_h: f64,
+    /// Overlap of neighbouring tiles as a multiple of the reference block height.
+    pub tile_overlap_h: f64,
+    /// Reference block height (m): coordinates are divided by it (the block scale is
+    /// known from the catalog).
+    pub ref_height_m: f64,
+    /// Width of the EdgeConv / MLP layers.
+    pub width: usize,
+    /// Embedding dimension.
+    pub embed_dim: usize,
+    /// Partners per point in the pair loss.
+    pub pairs_per_point: usize,
+    /// Different blocks closer than this (× reference height) are pushed apart.
+    pub push_radius_h: f64,
+    /// Centre-score radius r of s* = clip(1 − (d/r)², 0, 1), × reference height.
+    pub score_radius_h: f64,
+    /// Inference: points with a centre score above this may be centres.
+    pub centre_threshold: f32,
+    /// Inference: NMS radius between centres, × reference height.
+    pub nms_radius_h: f64,
+    /// Inference: a point joins a centre within this 3D distance (× reference height).
+    pub join_radius_h: f64,
+    /// Inference: … and within this embedding distance (squared).
+    pub join_embedding: f32,
+}
+
+impl Default for SegmentConfig {
+    fn default() -> Self {
+        SegmentConfig {
+            backbone: Backbone::EdgeConv,
+            k: 16,
+            points_per_tile: 2048,
+            tile_size_h: 3.0,
+            tile_overlap_h: 1.0,
+            ref_height_m: 2.0,
+            width: 64,
+            embed_dim: 32,
+            pairs_per_point: 32,
+            push_radius_h: 1.0,
+            score_radius_h: 0.5,
+            centre_threshold: 0.6,
+            nms_radius_h: 0.4,
+            join_radius_h: 0.8,
+            join_embedding: 1.0,
+        }
+    }
+}
+
+impl SegmentConfig {
+    /// Number of input features per point: x, y, z (tile-local, / reference height) and
+    /// the sensor (UAV, MBES) one-hot.
+    pub const INPUTS: usize = 5;
+}

@@ -1,0 +1,115 @@
+//! FPCC's losses: the pair embedding loss L_sim (pull points of one block together,
+//! push nearby blocks apart, weighted by the centre-score targets), smooth-L1 on the
+//! centre score, plus a block-vs-ground cross-entropy (our addition: FPCC has no ground).
+//! L = L_sim + 3 · L_centre + L_ground.
+
+use super::SegmentConfig;
+use super::dataset::TrainTile;
+use super::model::Outputs;
+use burn::tensor::activation::{log_sigmoid, relu};
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use rand::Rng;
+
+/// Targets and sampled pairs of a flattened batch.
+pub struct BatchTargets {
+    /// Centre-score target per point.
+    pub score: Tensor<1>,
+    /// 1 for block points, 0 for ground.
+    pub block: Tensor<1>,
+    /// Partner of each pair (row index); pair p belongs to point p / pairs_per_point.
+    pub partner: Tensor<1, Int>,
+    /// 1 when both points are of the same block.
+    pub same: Tensor<1>,
+    /// 1 when they are different blocks closer than the push radius.
+    pub push: Tensor<1>,
+    /// A = clip(s*_i + s*_j, 0, 1).
+    pub weight: Tensor<1>,
+    /// Pairs per point.
+    pub pairs_per_point: usize,
+}
+
+/// Samples pairs for a batch of tiles (half from the kNN graph, half random partners
+/// within the push radius where possible) and builds the target tensors.
+pub fn batch_targets(tiles: &[&TrainTile], config: &SegmentConfig, rng: &mut impl Rng, device: &Device) -> BatchTargets {
+    let n = config.points_per_tile;
+    let p = config.pairs_per_point.max(2);
+    let push_r2 = (config.push_radius_h * config.push_radius_h) as f32;
+    let (mut score, mut block) = (Vec::new(), Vec::new());
+    let (mut partner, mut same, mut push, mut weight) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for (t, tile) in tiles.iter().enumerate() {
+        let base = (t * n) as i64;
+        for i in 0..n {
+            score.push(tile.score[i]);
+            block.push((tile.instance[i] > 0) as i32 as f32);
+        }
+        for i in 0..n {
+            let k = config.k;
+            for q in 0..p {
+                let j = if q < p / 2 && k > 0 {
+                    tile.sample.knn[i * k + rng.random_range(0..k)] as usize
+                } else {
+                    let mut j = rng.random_range(0..n);
+                    for _ in 0..4 {
+                        if tile.sample.local[i].distance_squared(tile.sample.local[j]) <= push_r2 {
+                            break;
+                        }
+                        j = rng.random_range(0..n);
+                    }
+                    j
+                };
+                let (a, b) = (tile.instance[i], tile.instance[j]);
+                let both_blocks = a > 0 && b > 0;
+                partner.push(base + j as i64);
+                same.push((both_blocks && a == b) as i32 as f32);
+                let near = tile.sample.local[i].distance_squared(tile.sample.local[j]) <= push_r2;
+                push.push((both_blocks && a != b && near) as i32 as f32);
+                weight.push(if both_blocks { (tile.score[i] + tile.score[j]).clamp(0.0, 1.0) } else { 0.0 });
+            }
+        }
+    }
+    let f1 = |v: Vec<f32>| {
+        let len = v.len();
+        Tensor::<1>::from_data(TensorData::new(v, [len]), device)
+    };
+    let len = partner.len();
+    BatchTargets {
+        score: f1(score),
+        block: f1(block),
+        partner: Tensor::<1, Int>::from_data(TensorData::new(partner, [len]), device),
+        same: f1(same),
+        push: f1(push),
+        weight: f1(weight),
+        pairs_per_point: p,
+    }
+}
+
+/// The three loss terms and their sum.
+pub struct Losses {
+    /// Total.
+    pub total: Tensor<1>,
+    /// Pair embedding loss.
+    pub sim: Tensor<1>,
+    /// Centre-score loss.
+    pub centre: Tensor<1>,
+    /// Block-vs-ground loss.
+    pub ground: Tensor<1>,
+}
+
+/// Computes the losses of a batch.
+pub fn losses(out: &Outputs, t: &BatchTargets) -> Losses {
+    let [m, e] = out.embedding.dims();
+    let p = t.pairs_per_point;
+    let ei = out.embedding.clone().unsqueeze_dim::<3>(1).expand([m, p, e]).reshape([m * p, e]);
+    let ej = out.embedding.clone().select(0, t.partner.clone());
+    let d = (ei - ej).powi_scalar(2).sum_dim(1).reshape([m * p]);
+    let pull = relu(d.clone().sub_scalar(0.5)).mul(t.same.clone()).mul_scalar(2.0);
+    let push = relu(d.neg().add_scalar(1.0)).mul(t.push.clone());
+    let sim = (pull + push).mul(t.weight.clone()).mean();
+    // |Δ| ≤ 1 for scores in (0, 1), where smooth-L1 is 0.5·Δ².
+    let centre = (out.score.clone() - t.score.clone()).powi_scalar(2).mul_scalar(0.5).mean();
+    let y = t.block.clone();
+    let l = out.block_logit.clone();
+    let ground = (y.clone().mul(log_sigmoid(l.clone())) + y.neg().add_scalar(1.0).mul(log_sigmoid(l.neg()))).neg().mean();
+    let total = sim.clone() + centre.clone().mul_scalar(3.0) + ground.clone();
+    Losses { total, sim, centre, ground }
+}

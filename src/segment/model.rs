@@ -1,0 +1,113 @@
+//! The network: a point-feature backbone (EdgeConv as in DGCNN/FPCC, or PointNet-style
+//! shared MLPs), a global max-pooled context, and three heads per point — centre score
+//! (sigmoid), block-vs-ground logit and embedding.
+//!
+//! Tensors are flattened over the batch: a batch of B tiles of N points is `[B·N, C]`,
+//! and the kNN graph is a list of `B·N·k` row indices into it.
+
+use super::{Backbone, SegmentConfig};
+use burn::module::Module;
+use burn::nn::{Linear, LinearConfig};
+use burn::tensor::activation::{relu, sigmoid};
+use burn::tensor::{Device, Int, Tensor};
+
+/// EdgeConv: for each point i and neighbour j, h(x_i, x_j − x_i), max over neighbours.
+#[derive(Module, Debug)]
+pub struct EdgeConv {
+    edge: Linear,
+}
+
+impl EdgeConv {
+    fn new(c_in: usize, c_out: usize, device: &Device) -> EdgeConv {
+        EdgeConv { edge: LinearConfig::new(2 * c_in, c_out).init(device) }
+    }
+
+    fn forward(&self, x: Tensor<2>, neighbours: Tensor<1, Int>, k: usize) -> Tensor<2> {
+        let [m, c] = x.dims();
+        let xj = x.clone().select(0, neighbours);
+        let xi = x.unsqueeze_dim::<3>(1).expand([m, k, c]).reshape([m * k, c]);
+        let e = Tensor::cat(vec![xi.clone(), xj - xi], 1);
+        let y = relu(self.edge.forward(e));
+        let out = y.dims()[1];
+        y.reshape([m, k, out]).max_dim(1).reshape([m, out])
+    }
+}
+
+/// Outputs for a flattened batch.
+pub struct Outputs {
+    /// Centre score in (0, 1), `[B·N]`.
+    pub score: Tensor<1>,
+    /// Block-vs-ground logit, `[B·N]`.
+    pub block_logit: Tensor<1>,
+    /// Embedding, `[B·N, E]`.
+    pub embedding: Tensor<2>,
+}
+
+/// The segmentation network.
+#[derive(Module, Debug)]
+pub struct SegmentNet {
+    edge: Vec<EdgeConv>,
+    point: Vec<Linear>,
+    global: Linear,
+    fuse: Linear,
+    head: Linear,
+    score: Linear,
+    block: Linear,
+    embed: Linear,
+}
+
+impl SegmentNet {
+    /// A freshly initialised network for `config`.
+    pub fn new(config: &SegmentConfig, device: &Device) -> SegmentNet {
+        let w = config.width;
+        let c = SegmentConfig::INPUTS;
+        let (edge, point) = match config.backbone {
+            Backbone::EdgeConv => (vec![EdgeConv::new(c, w, device), EdgeConv::new(w, w, device), EdgeConv::new(w, w, device)], vec![]),
+            Backbone::PointNet => (
+                vec![],
+                vec![LinearConfig::new(c, w).init(device), LinearConfig::new(w, w).init(device), LinearConfig::new(w, w).init(device)],
+            ),
+        };
+        SegmentNet {
+            edge,
+            point,
+            global: LinearConfig::new(3 * w, 4 * w).init(device),
+            fuse: LinearConfig::new(3 * w + 4 * w, 4 * w).init(device),
+            head: LinearConfig::new(4 * w, 2 * w).init(device),
+            score: LinearConfig::new(2 * w, 1).init(device),
+            block: LinearConfig::new(2 * w, 1).init(device),
+            embed: LinearConfig::new(2 * w, config.embed_dim).init(device),
+        }
+    }
+
+    /// Runs a batch of `tiles` tiles: `x` is `[tiles·N, INPUTS]`, `neighbours` the
+    /// flattened kNN rows (`k` per point; unused by the PointNet backbone).
+    pub fn forward(&self, x: Tensor<2>, neighbours: Tensor<1, Int>, tiles: usize, k: usize) -> Outputs {
+        let m = x.dims()[0];
+        let n = m / tiles.max(1);
+        let mut features = Vec::new();
+        let mut h = x;
+        if self.edge.is_empty() {
+            for layer in &self.point {
+                h = relu(layer.forward(h));
+                features.push(h.clone());
+            }
+        } else {
+            for layer in &self.edge {
+                h = layer.forward(h, neighbours.clone(), k);
+                features.push(h.clone());
+            }
+        }
+        let local = Tensor::cat(features, 1);
+        let g = relu(self.global.forward(local.clone()));
+        let gw = g.dims()[1];
+        let pooled = g.reshape([tiles, n, gw]).max_dim(1).expand([tiles, n, gw]).reshape([m, gw]);
+        let f = relu(self.fuse.forward(Tensor::cat(vec![local, pooled], 1)));
+        let f = relu(self.head.forward(f));
+        Outputs {
+            score: sigmoid(self.score.forward(f.clone())).reshape([m]),
+            block_logit: self.block.forward(f.clone()).reshape([m]),
+            embedding: self.embed.forward(f),
+        }
+    }
+}

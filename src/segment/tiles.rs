@@ -1,0 +1,165 @@
+//! Spatial tiles: the survey cut into overlapping square tiles in plan, each sampled to a
+//! fixed number of points in tile-local coordinates (translation invariant, scaled by the
+//! block height), with its kNN graph.
+
+use glam::Vec3;
+use rand::Rng;
+
+/// Indices of the points in each tile of side `size` (m) whose neighbours overlap by
+/// `overlap` (m). Tiles without points are left out. Deterministic.
+pub fn tile_indices(points: &[Vec3], size: f32, overlap: f32) -> Vec<Vec<u32>> {
+    if points.is_empty() || size <= 0.0 {
+        return Vec::new();
+    }
+    let step = (size - overlap).max(0.1 * size);
+    let (mut min, mut max) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
+    for p in points {
+        min = min.min(*p);
+        max = max.max(*p);
+    }
+    let nx = (((max.x - min.x - size) / step).ceil().max(0.0) as usize) + 1;
+    let ny = (((max.y - min.y - size) / step).ceil().max(0.0) as usize) + 1;
+    let mut tiles = vec![Vec::new(); nx * ny];
+    for (i, p) in points.iter().enumerate() {
+        let (fx, fy) = ((p.x - min.x) / step, (p.y - min.y) / step);
+        // Every tile whose square [t·step, t·step + size) holds the point.
+        let (ix_hi, iy_hi) = ((fx.floor() as usize).min(nx - 1), (fy.floor() as usize).min(ny - 1));
+        let reach = (size / step).ceil() as usize;
+        for iy in iy_hi.saturating_sub(reach)..=iy_hi {
+            for ix in ix_hi.saturating_sub(reach)..=ix_hi {
+                let (x0, y0) = (min.x + ix as f32 * step, min.y + iy as f32 * step);
+                if p.x >= x0 && p.x < x0 + size + 1e-4 && p.y >= y0 && p.y < y0 + size + 1e-4 {
+                    tiles[iy * nx + ix].push(i as u32);
+                }
+            }
+        }
+    }
+    tiles.retain(|t| !t.is_empty());
+    tiles
+}
+
+/// One tile's sample, ready for the network.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TileSample {
+    /// Index of each sampled point in the source cloud.
+    pub source: Vec<u32>,
+    /// Tile-local coordinates divided by the reference height.
+    pub local: Vec<Vec3>,
+    /// Network inputs, [`super::SegmentConfig::INPUTS`] per point.
+    pub inputs: Vec<f32>,
+    /// The tile centre (source frame) subtracted from the points.
+    pub centre: Vec3,
+    /// `k` neighbours of each point (indices into this sample, the point itself excluded).
+    pub knn: Vec<u32>,
+}
+
+/// Samples `n` of a tile's points (without replacement when it has enough, else every
+/// point and then repeats), centres them on the tile's mean, scales by `ref_height` and
+/// builds the kNN graph. `sensor_of(i)` is 0 for UAV, 1 for MBES, other for neither.
+pub fn sample_tile(
+    points: &[Vec3],
+    sensor_of: &dyn Fn(usize) -> i32,
+    tile: &[u32],
+    n: usize,
+    k: usize,
+    ref_height: f32,
+    rng: &mut impl Rng,
+) -> TileSample {
+    let mut source: Vec<u32> = Vec::with_capacity(n);
+    if tile.len() >= n {
+        // Partial Fisher–Yates.
+        let mut pool = tile.to_vec();
+        for i in 0..n {
+            let j = rng.random_range(i..pool.len());
+            pool.swap(i, j);
+        }
+        source.extend_from_slice(&pool[..n]);
+    } else {
+        source.extend_from_slice(tile);
+        while source.len() < n {
+            source.push(tile[rng.random_range(0..tile.len())]);
+        }
+    }
+    let mut centre = Vec3::ZERO;
+    for &i in tile {
+        centre += points[i as usize];
+    }
+    centre /= tile.len().max(1) as f32;
+    let local: Vec<Vec3> = source.iter().map(|&i| (points[i as usize] - centre) / ref_height).collect();
+    let mut inputs = Vec::with_capacity(n * super::SegmentConfig::INPUTS);
+    for (p, &i) in local.iter().zip(&source) {
+        let s = sensor_of(i as usize);
+        inputs.extend_from_slice(&[p.x, p.y, p.z, (s == 0) as i32 as f32, (s == 1) as i32 as f32]);
+    }
+    let knn = knn(&local, k);
+    TileSample { source, local, inputs, centre, knn }
+}
+
+/// The `k` nearest neighbours of every point (brute force; tiles are small), the point
+/// itself excluded; fewer points than `k + 1` repeat the nearest.
+pub fn knn(points: &[Vec3], k: usize) -> Vec<u32> {
+    let n = points.len();
+    let mut out = Vec::with_capacity(n * k);
+    let mut best: Vec<(f32, u32)> = Vec::with_capacity(k + 1);
+    for i in 0..n {
+        best.clear();
+        let p = points[i];
+        for (j, q) in points.iter().enumerate() {
+            if j == i {
+                continue;
+            }
+            let d = p.distance_squared(*q);
+            if best.len() < k {
+                best.push((d, j as u32));
+                if best.len() == k {
+                    best.sort_by(|a, b| a.0.total_cmp(&b.0));
+                }
+            } else if d < best[k - 1].0 {
+                let pos = best.partition_point(|x| x.0 <= d);
+                best.insert(pos, (d, j as u32));
+                best.pop();
+            }
+        }
+        if best.len() < k {
+            best.sort_by(|a, b| a.0.total_cmp(&b.0));
+        }
+        for m in 0..k {
+            out.push(best.get(m).or(best.first()).map(|x| x.1).unwrap_or(i as u32));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn every_point_is_in_a_tile_and_tiles_overlap() {
+        let pts: Vec<Vec3> = (0..400).map(|i| Vec3::new((i % 20) as f32 * 0.5, (i / 20) as f32 * 0.5, 0.0)).collect();
+        let tiles = tile_indices(&pts, 4.0, 1.0);
+        let mut seen = vec![0; pts.len()];
+        for t in &tiles {
+            for &i in t {
+                seen[i as usize] += 1;
+            }
+        }
+        assert!(seen.iter().all(|&c| c >= 1));
+        assert!(seen.iter().any(|&c| c >= 2), "overlap");
+    }
+
+    #[test]
+    fn knn_finds_the_neighbours() {
+        let pts: Vec<Vec3> = (0..10).map(|i| Vec3::new(i as f32, 0.0, 0.0)).collect();
+        let nn = knn(&pts, 2);
+        assert_eq!(&nn[0..2], &[1, 2]);
+        let mut mid = nn[10..12].to_vec();
+        mid.sort();
+        assert_eq!(mid, vec![4, 6]);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let s = sample_tile(&pts, &|_| 0, &[0, 1, 2], 5, 2, 1.0, &mut rng);
+        assert_eq!(s.source.len(), 5);
+        assert_eq!(s.knn.len(), 10);
+    }
+}

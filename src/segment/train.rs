@@ -1,0 +1,253 @@
+//! Training on synthetic scenes: Adam, random rotations about the vertical, a checkpoint
+//! after every epoch (resumable), the config saved beside the weights, and validation
+//! precision / recall (IoU ≥ 0.5 per tile) per epoch.
+
+use super::SegmentConfig;
+use super::cluster::{ClusterParams, TileOutputs, cluster, match_instances};
+use super::dataset::{TrainTile, load_set};
+use super::loss::{batch_targets, losses};
+use super::model::SegmentNet;
+use anyhow::{Context, Result, bail};
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use glam::Vec3;
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// File names inside a model directory.
+pub const CONFIG_FILE: &str = "config.json";
+/// The weights.
+pub const WEIGHTS_FILE: &str = "model.bpk";
+/// Training state and history.
+pub const STATE_FILE: &str = "training.json";
+
+/// How to train.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TrainOptions {
+    /// Synth manifest (or the folder holding `manifest.json`).
+    pub data: PathBuf,
+    /// Epochs in total (a resumed run continues up to this).
+    pub epochs: usize,
+    /// Tiles per batch.
+    pub batch: usize,
+    /// Learning rate.
+    pub lr: f64,
+    /// Seed of initialisation, shuffling, augmentation and pair sampling.
+    pub seed: u64,
+    /// Share of scenes held out for validation.
+    pub val_fraction: f64,
+    /// Use at most this many training tiles per epoch (0 = all).
+    pub max_tiles: usize,
+}
+
+/// One epoch's figures.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct EpochRecord {
+    /// Epoch number, from 1.
+    pub epoch: usize,
+    /// Mean training loss.
+    pub loss: f64,
+    /// Mean pair embedding loss.
+    pub sim: f64,
+    /// Mean centre loss.
+    pub centre: f64,
+    /// Mean ground loss.
+    pub ground: f64,
+    /// Validation precision at IoU 0.5 (per tile).
+    pub val_precision: f64,
+    /// Validation recall at IoU 0.5 (per tile).
+    pub val_recall: f64,
+    /// Seconds the epoch took.
+    pub seconds: f64,
+}
+
+/// What is saved beside the weights.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TrainState {
+    /// The command line that trained the model.
+    pub command: String,
+    /// Training options.
+    pub options: TrainOptions,
+    /// Training tiles and validation tiles.
+    pub tiles: (usize, usize),
+    /// Epoch records so far.
+    pub history: Vec<EpochRecord>,
+}
+
+fn manifest_path(data: &Path) -> PathBuf {
+    if data.is_dir() { data.join("manifest.json") } else { data.to_path_buf() }
+}
+
+/// Flattened inputs of a batch, rotated about the vertical by a random angle per tile.
+fn batch_inputs(tiles: &[&TrainTile], config: &SegmentConfig, rng: Option<&mut ChaCha8Rng>, device: &Device) -> (Tensor<2>, Tensor<1, Int>) {
+    let n = config.points_per_tile;
+    let c = SegmentConfig::INPUTS;
+    let mut x = Vec::with_capacity(tiles.len() * n * c);
+    let mut nbr = Vec::with_capacity(tiles.len() * n * config.k);
+    let mut rng = rng;
+    for (t, tile) in tiles.iter().enumerate() {
+        let (s, co) = match rng.as_deref_mut() {
+            Some(r) => r.random_range(0.0..std::f32::consts::TAU).sin_cos(),
+            None => (0.0, 1.0),
+        };
+        for row in tile.sample.inputs.chunks(c) {
+            let (px, py) = (row[0], row[1]);
+            x.extend_from_slice(&[co * px - s * py, s * px + co * py]);
+            x.extend_from_slice(&row[2..]);
+        }
+        nbr.extend(tile.sample.knn.iter().map(|&j| (t * n) as i64 + j as i64));
+    }
+    let rows = tiles.len() * n;
+    let len = nbr.len();
+    (
+        Tensor::<2>::from_data(TensorData::new(x, [rows, c]), device),
+        Tensor::<1, Int>::from_data(TensorData::new(nbr, [len]), device),
+    )
+}
+
+/// Validation precision and recall over tiles (instances of ≥ 20 sampled points).
+pub fn validate(model: &SegmentNet, tiles: &[TrainTile], config: &SegmentConfig, device: &Device) -> (f64, f64) {
+    let (mut tp, mut np, mut nt) = (0, 0, 0);
+    let params = ClusterParams {
+        centre_threshold: config.centre_threshold,
+        nms_radius: config.nms_radius_h as f32,
+        join_radius: config.join_radius_h as f32,
+        join_embedding: config.join_embedding,
+    };
+    for chunk in tiles.chunks(4) {
+        let refs: Vec<&TrainTile> = chunk.iter().collect();
+        let (x, nbr) = batch_inputs(&refs, config, None, device);
+        let out = model.forward(x, nbr, refs.len(), config.k);
+        let score: Vec<f32> = out.score.into_data().try_to_vec::<f32>().unwrap_or_default();
+        let block: Vec<f32> = burn::tensor::activation::sigmoid(out.block_logit).into_data().try_to_vec::<f32>().unwrap_or_default();
+        let emb: Vec<f32> = out.embedding.into_data().try_to_vec::<f32>().unwrap_or_default();
+        let n = config.points_per_tile;
+        let e = config.embed_dim;
+        for (t, tile) in chunk.iter().enumerate() {
+            if score.len() < (t + 1) * n {
+                continue;
+            }
+            let local: Vec<Vec3> = tile.sample.local.clone();
+            let o = TileOutputs {
+                local: &local,
+                score: &score[t * n..(t + 1) * n],
+                block: &block[t * n..(t + 1) * n],
+                embedding: &emb[t * n * e..(t + 1) * n * e],
+                dim: e,
+            };
+            let (labels, _) = cluster(&o, &params);
+            let (a, b, c) = match_instances(&labels, &tile.instance, 20);
+            tp += a;
+            np += b;
+            nt += c;
+        }
+    }
+    (tp as f64 / np.max(1) as f64, tp as f64 / nt.max(1) as f64)
+}
+
+/// Trains (or resumes) a model in `out`; `report` gets a line per epoch.
+pub fn train(config: &SegmentConfig, options: &TrainOptions, out: &Path, resume: bool, report: &mut dyn FnMut(&str)) -> Result<TrainState> {
+    if options.batch == 0 || options.epochs == 0 {
+        bail!("--batch and --epochs must be at least 1");
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let device = Device::flex().autodiff();
+    let plain = Device::flex();
+    let (config, mut state, mut model) = if resume && out.join(STATE_FILE).exists() {
+        let config: SegmentConfig = serde_json::from_str(&std::fs::read_to_string(out.join(CONFIG_FILE))?)
+            .with_context(|| format!("{}: bad config", out.join(CONFIG_FILE).display()))?;
+        let state: TrainState = serde_json::from_str(&std::fs::read_to_string(out.join(STATE_FILE))?)
+            .with_context(|| format!("{}: bad training state", out.join(STATE_FILE).display()))?;
+        let record = burn::store::ModuleRecord::load(out.join(WEIGHTS_FILE))
+            .map_err(|e| anyhow::anyhow!("{}: {e:?}", out.join(WEIGHTS_FILE).display()))?;
+        let model = SegmentNet::new(&config, &device)
+            .try_load_record(record)
+            .map_err(|e| anyhow::anyhow!("{}: {e:?}", out.join(WEIGHTS_FILE).display()))?;
+        report(&format!("resuming after epoch {}", state.history.len()));
+        (config, state, model)
+    } else {
+        let model = SegmentNet::new(config, &device);
+        let state = TrainState {
+            command: std::env::args().collect::<Vec<_>>().join(" "),
+            options: options.clone(),
+            tiles: (0, 0),
+            history: Vec::new(),
+        };
+        crate::fs::write_bytes_atomic(&out.join(CONFIG_FILE), serde_json::to_string_pretty(config)?.as_bytes())?;
+        (config.clone(), state, model)
+    };
+    let t = Instant::now();
+    let (train_tiles, val_tiles, scenes) = load_set(&manifest_path(&options.data), &config, options.val_fraction, options.seed)?;
+    if train_tiles.is_empty() {
+        bail!("{}: no training tiles (scenes too small for {} points per tile?)", options.data.display(), config.points_per_tile);
+    }
+    state.tiles = (train_tiles.len(), val_tiles.len());
+    report(&format!(
+        "{scenes} scenes → {} training tiles, {} validation tiles ({:.1} s)",
+        train_tiles.len(),
+        val_tiles.len(),
+        t.elapsed().as_secs_f64()
+    ));
+    // Deterministic initialisation: the seeded RNG of burn's device.
+    let mut optim = AdamConfig::new().init();
+    for epoch in state.history.len() + 1..=options.epochs {
+        let t = Instant::now();
+        let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ (epoch as u64).wrapping_mul(0xA24B_AED4_963E_E407));
+        let mut order: Vec<usize> = (0..train_tiles.len()).collect();
+        order.shuffle(&mut rng);
+        if options.max_tiles > 0 {
+            order.truncate(options.max_tiles);
+        }
+        let (mut sum, mut sim, mut centre, mut ground, mut batches) = (0.0, 0.0, 0.0, 0.0, 0usize);
+        for chunk in order.chunks(options.batch) {
+            let tiles: Vec<&TrainTile> = chunk.iter().map(|&i| &train_tiles[i]).collect();
+            let (x, nbr) = batch_inputs(&tiles, &config, Some(&mut rng), &device);
+            let targets = batch_targets(&tiles, &config, &mut rng, &device);
+            let outputs = model.forward(x, nbr, tiles.len(), config.k);
+            let l = losses(&outputs, &targets);
+            let scalar = |t: &Tensor<1>| t.clone().into_data().try_to_vec::<f32>().ok().and_then(|v| v.first().copied()).unwrap_or(f32::NAN) as f64;
+            sum += scalar(&l.total);
+            sim += scalar(&l.sim);
+            centre += scalar(&l.centre);
+            ground += scalar(&l.ground);
+            batches += 1;
+            let grads = GradientsParams::from_grads(l.total.backward(), &model);
+            model = optim.step(options.lr, model, grads);
+        }
+        let b = batches.max(1) as f64;
+        let (p, r) = if val_tiles.is_empty() { (f64::NAN, f64::NAN) } else { validate(&model.valid(), &val_tiles, &config, &plain) };
+        let rec = EpochRecord {
+            epoch,
+            loss: sum / b,
+            sim: sim / b,
+            centre: centre / b,
+            ground: ground / b,
+            val_precision: p,
+            val_recall: r,
+            seconds: t.elapsed().as_secs_f64(),
+        };
+        report(&format!(
+            "epoch {epoch}/{}: loss {:.4} (sim {:.4}, centre {:.4}, ground {:.4}); validation P {:.1} % R {:.1} %; {:.0} s",
+            options.epochs,
+            rec.loss,
+            rec.sim,
+            rec.centre,
+            rec.ground,
+            100.0 * p,
+            100.0 * r,
+            rec.seconds
+        ));
+        state.history.push(rec);
+        // Checkpoint: weights first (to a temporary name, then renamed), then the state.
+        let tmp = out.join(format!(".{WEIGHTS_FILE}.tmp"));
+        model.clone().save_file(&tmp).map_err(|e| anyhow::anyhow!("saving {}: {e:?}", tmp.display()))?;
+        std::fs::rename(&tmp, out.join(WEIGHTS_FILE)).with_context(|| format!("writing {}", out.join(WEIGHTS_FILE).display()))?;
+        crate::fs::write_bytes_atomic(&out.join(STATE_FILE), serde_json::to_string_pretty(&state)?.as_bytes())?;
+    }
+    Ok(state)
+}

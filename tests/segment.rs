@@ -1,0 +1,60 @@
+//! Segmentation network: training runs, checkpoints, resumes; tiles and clustering.
+#![cfg(feature = "learn")]
+
+use blockscan::catalog::Catalog;
+use blockscan::segment::SegmentConfig;
+use blockscan::segment::train::{STATE_FILE, TrainOptions, TrainState, WEIGHTS_FILE, train};
+use blockscan::synth::write::{MANIFEST_FORMAT, Manifest, WriteOptions, write_manifest, write_scene};
+use blockscan::synth::{SynthConfig, make_scene};
+use std::path::Path;
+
+fn tiny_set(dir: &Path) {
+    let cat = Catalog::load(Path::new("assets/blocks/catalog.toml")).expect("catalog");
+    let cfg = SynthConfig { blocks: 8, ..SynthConfig::default() };
+    let mut scenes = Vec::new();
+    for i in 0..3u64 {
+        let s = make_scene(&cat, &cfg, 40 + i).expect("scene");
+        scenes.push(write_scene(&s, &cat, "catalog.toml", dir, &format!("s{i}"), glam::DVec3::ZERO, WriteOptions::default()).expect("write"));
+    }
+    let m = Manifest {
+        format: MANIFEST_FORMAT.into(),
+        command: "test".into(),
+        catalog: "catalog.toml".into(),
+        type_names: cat.blocks.iter().map(|b| b.name.clone()).collect(),
+        config: cfg,
+        scenes,
+    };
+    write_manifest(&dir.join("manifest.json"), &m).expect("manifest");
+}
+
+#[test]
+fn training_lowers_the_loss_checkpoints_and_resumes() {
+    let data = tempfile::tempdir().expect("tmp");
+    tiny_set(data.path());
+    let out = tempfile::tempdir().expect("tmp");
+    let config = SegmentConfig { points_per_tile: 256, width: 16, embed_dim: 8, k: 8, ref_height_m: 2.0, ..SegmentConfig::default() };
+    let options = TrainOptions { data: data.path().to_path_buf(), epochs: 3, batch: 2, lr: 3e-3, seed: 1, val_fraction: 0.34, max_tiles: 0 };
+    let mut lines = Vec::new();
+    let state = train(&config, &options, out.path(), false, &mut |l| lines.push(l.to_string())).expect("train");
+    assert_eq!(state.history.len(), 3);
+    assert!(state.tiles.0 > 0 && state.tiles.1 > 0, "train and validation tiles: {:?}", state.tiles);
+    let first = state.history[0].loss;
+    let last = state.history[2].loss;
+    assert!(last.is_finite() && last < first, "loss {first} → {last}");
+    assert!(out.path().join(WEIGHTS_FILE).exists() && out.path().join("config.json").exists());
+    // Resume to 4 epochs: continues from the saved state.
+    let more = TrainOptions { epochs: 4, ..options };
+    let resumed = train(&config, &more, out.path(), true, &mut |_| {}).expect("resume");
+    assert_eq!(resumed.history.len(), 4);
+    let saved: TrainState = serde_json::from_str(&std::fs::read_to_string(out.path().join(STATE_FILE)).expect("state")).expect("json");
+    assert_eq!(saved.history.len(), 4);
+    assert_eq!(saved.history[..3].iter().map(|r| r.loss).collect::<Vec<_>>(), state.history.iter().map(|r| r.loss).collect::<Vec<_>>());
+}
+
+#[test]
+fn training_on_a_missing_set_names_it() {
+    let out = tempfile::tempdir().expect("tmp");
+    let options = TrainOptions { data: "/nonexistent/set".into(), epochs: 1, batch: 1, lr: 1e-3, seed: 1, val_fraction: 0.1, max_tiles: 0 };
+    let Err(e) = train(&SegmentConfig::default(), &options, out.path(), false, &mut |_| {}) else { panic!("no error") };
+    assert!(format!("{e:#}").contains("/nonexistent/set"), "{e:#}");
+}
