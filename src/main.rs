@@ -24,6 +24,9 @@ enum Command {
     /// Train the segmentation network on synthetic scenes.
     #[cfg(feature = "learn")]
     Train(cli::train::TrainArgs),
+    /// Instance segmentation of clouds with a trained model.
+    #[cfg(feature = "learn")]
+    Segment(cli::segment::SegmentArgs),
     /// Picture of clouds (top or oblique view) as PNG, without a display.
     Render(cli::render::RenderArgs),
     /// Compare a plan with a truth plan: segmentation, pose, detection, type metrics.
@@ -42,6 +45,8 @@ fn main() -> std::process::ExitCode {
         Command::Render(a) => cli::render::run(a),
         #[cfg(feature = "learn")]
         Command::Train(a) => cli::train::run(a),
+        #[cfg(feature = "learn")]
+        Command::Segment(a) => cli::segment::run(a),
         Command::Eval(a) => cli::eval::run(a),
         Command::Bench(a) => cli::bench::run(a),
     };

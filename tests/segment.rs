@@ -33,7 +33,7 @@ fn training_lowers_the_loss_checkpoints_and_resumes() {
     tiny_set(data.path());
     let out = tempfile::tempdir().expect("tmp");
     let config = SegmentConfig { points_per_tile: 256, width: 16, embed_dim: 8, k: 8, ref_height_m: 2.0, ..SegmentConfig::default() };
-    let options = TrainOptions { data: data.path().to_path_buf(), epochs: 3, batch: 2, lr: 3e-3, seed: 1, val_fraction: 0.34, max_tiles: 0 };
+    let options = TrainOptions { data: vec![data.path().to_path_buf()], epochs: 3, batch: 2, lr: 3e-3, seed: 1, val_fraction: 0.34, max_tiles: 0 };
     let mut lines = Vec::new();
     let state = train(&config, &options, out.path(), false, &mut |l| lines.push(l.to_string())).expect("train");
     assert_eq!(state.history.len(), 3);
@@ -54,7 +54,7 @@ fn training_lowers_the_loss_checkpoints_and_resumes() {
 #[test]
 fn training_on_a_missing_set_names_it() {
     let out = tempfile::tempdir().expect("tmp");
-    let options = TrainOptions { data: "/nonexistent/set".into(), epochs: 1, batch: 1, lr: 1e-3, seed: 1, val_fraction: 0.1, max_tiles: 0 };
+    let options = TrainOptions { data: vec!["/nonexistent/set".into()], epochs: 1, batch: 1, lr: 1e-3, seed: 1, val_fraction: 0.1, max_tiles: 0 };
     let Err(e) = train(&SegmentConfig::default(), &options, out.path(), false, &mut |_| {}) else { panic!("no error") };
     assert!(format!("{e:#}").contains("/nonexistent/set"), "{e:#}");
 }

@@ -10,6 +10,8 @@ pub mod info;
 pub mod render;
 pub mod synth;
 #[cfg(feature = "learn")]
+pub mod segment;
+#[cfg(feature = "learn")]
 pub mod train;
 
 use crate::cloud::{Input, Sensor};

@@ -9,9 +9,9 @@ use std::path::PathBuf;
 /// Arguments of `blockscan train`.
 #[derive(clap::Args, Debug)]
 pub struct TrainArgs {
-    /// A `blockscan synth` output folder (or its manifest.json).
-    #[arg(long)]
-    pub data: PathBuf,
+    /// `blockscan synth` output folders (or their manifest.json); repeat for several sets.
+    #[arg(long, required = true)]
+    pub data: Vec<PathBuf>,
     /// Model folder: config.json, model.bpk, training.json.
     #[arg(long)]
     pub out: PathBuf,
@@ -49,7 +49,8 @@ pub struct TrainArgs {
 
 /// Runs `blockscan train`.
 pub fn run(args: TrainArgs) -> Result<()> {
-    let manifest = if args.data.is_dir() { args.data.join("manifest.json") } else { args.data.clone() };
+    let first = &args.data[0];
+    let manifest = if first.is_dir() { first.join("manifest.json") } else { first.clone() };
     let ref_height = match args.ref_height {
         Some(h) => h,
         None => mean_height(&manifest)?,

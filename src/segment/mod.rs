@@ -11,6 +11,8 @@
 pub mod cluster;
 pub mod config;
 pub mod dataset;
+#[cfg(feature = "learn")]
+pub mod infer;
 pub mod tiles;
 
 #[cfg(feature = "learn")]

@@ -11,25 +11,30 @@ use burn::nn::{Linear, LinearConfig};
 use burn::tensor::activation::{relu, sigmoid};
 use burn::tensor::{Device, Int, Tensor};
 
-/// EdgeConv: for each point i and neighbour j, h(x_i, x_j − x_i), max over neighbours.
+/// EdgeConv: for each point i and neighbour j, h(x_i, x_j − x_i) = relu(W·[x_i, x_j − x_i] + b),
+/// max over neighbours. Computed as relu(A·x_i + B·x_j + b) with A = W₁ − W₂, B = W₂ (the
+/// same function), so the matrix products run once per point instead of once per edge.
 #[derive(Module, Debug)]
 pub struct EdgeConv {
-    edge: Linear,
+    centre: Linear,
+    neighbour: Linear,
 }
 
 impl EdgeConv {
     fn new(c_in: usize, c_out: usize, device: &Device) -> EdgeConv {
-        EdgeConv { edge: LinearConfig::new(2 * c_in, c_out).init(device) }
+        EdgeConv {
+            centre: LinearConfig::new(c_in, c_out).init(device),
+            neighbour: LinearConfig::new(c_in, c_out).with_bias(false).init(device),
+        }
     }
 
     fn forward(&self, x: Tensor<2>, neighbours: Tensor<1, Int>, k: usize) -> Tensor<2> {
-        let [m, c] = x.dims();
-        let xj = x.clone().select(0, neighbours);
-        let xi = x.unsqueeze_dim::<3>(1).expand([m, k, c]).reshape([m * k, c]);
-        let e = Tensor::cat(vec![xi.clone(), xj - xi], 1);
-        let y = relu(self.edge.forward(e));
-        let out = y.dims()[1];
-        y.reshape([m, k, out]).max_dim(1).reshape([m, out])
+        let m = x.dims()[0];
+        let a = self.centre.forward(x.clone());
+        let out = a.dims()[1];
+        let b = self.neighbour.forward(x).select(0, neighbours).reshape([m, k, out]);
+        let y = relu(b + a.unsqueeze_dim::<3>(1));
+        y.max_dim(1).reshape([m, out])
     }
 }
 

@@ -5,9 +5,33 @@
 use glam::Vec3;
 use rand::Rng;
 
-/// Indices of the points in each tile of side `size` (m) whose neighbours overlap by
-/// `overlap` (m). Tiles without points are left out. Deterministic.
-pub fn tile_indices(points: &[Vec3], size: f32, overlap: f32) -> Vec<Vec<u32>> {
+/// One tile: its square in plan and the indices of the points inside.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tile {
+    /// Lower x, y corner.
+    pub lo: [f32; 2],
+    /// Upper x, y corner.
+    pub hi: [f32; 2],
+    /// Points inside.
+    pub points: Vec<u32>,
+    /// Whether the tile touches the survey's bounding box on each side (−x, +x, −y, +y).
+    pub at_edge: [bool; 4],
+}
+
+impl Tile {
+    /// True when (x, y) lies in the tile's core: the square less `margin` on each inner
+    /// side (sides at the survey's edge keep everything).
+    pub fn core_contains(&self, p: Vec3, margin: f32) -> bool {
+        (self.at_edge[0] || p.x >= self.lo[0] + margin)
+            && (self.at_edge[1] || p.x < self.hi[0] - margin)
+            && (self.at_edge[2] || p.y >= self.lo[1] + margin)
+            && (self.at_edge[3] || p.y < self.hi[1] - margin)
+    }
+}
+
+/// Tiles of side `size` (m) whose neighbours overlap by `overlap` (m), covering all
+/// points. Tiles without points are left out. Deterministic.
+pub fn tiles(points: &[Vec3], size: f32, overlap: f32) -> Vec<Tile> {
     if points.is_empty() || size <= 0.0 {
         return Vec::new();
     }
@@ -19,23 +43,40 @@ pub fn tile_indices(points: &[Vec3], size: f32, overlap: f32) -> Vec<Vec<u32>> {
     }
     let nx = (((max.x - min.x - size) / step).ceil().max(0.0) as usize) + 1;
     let ny = (((max.y - min.y - size) / step).ceil().max(0.0) as usize) + 1;
-    let mut tiles = vec![Vec::new(); nx * ny];
+    let mut out: Vec<Tile> = (0..nx * ny)
+        .map(|t| {
+            let (ix, iy) = (t % nx, t / nx);
+            let lo = [min.x + ix as f32 * step, min.y + iy as f32 * step];
+            Tile {
+                lo,
+                hi: [lo[0] + size, lo[1] + size],
+                points: Vec::new(),
+                at_edge: [ix == 0, ix == nx - 1, iy == 0, iy == ny - 1],
+            }
+        })
+        .collect();
+    let reach = (size / step).ceil() as usize;
     for (i, p) in points.iter().enumerate() {
         let (fx, fy) = ((p.x - min.x) / step, (p.y - min.y) / step);
-        // Every tile whose square [t·step, t·step + size) holds the point.
         let (ix_hi, iy_hi) = ((fx.floor() as usize).min(nx - 1), (fy.floor() as usize).min(ny - 1));
-        let reach = (size / step).ceil() as usize;
         for iy in iy_hi.saturating_sub(reach)..=iy_hi {
             for ix in ix_hi.saturating_sub(reach)..=ix_hi {
-                let (x0, y0) = (min.x + ix as f32 * step, min.y + iy as f32 * step);
-                if p.x >= x0 && p.x < x0 + size + 1e-4 && p.y >= y0 && p.y < y0 + size + 1e-4 {
-                    tiles[iy * nx + ix].push(i as u32);
+                let t = &mut out[iy * nx + ix];
+                let last_x = ix == nx - 1;
+                let last_y = iy == ny - 1;
+                if p.x >= t.lo[0] && (p.x < t.hi[0] || last_x) && p.y >= t.lo[1] && (p.y < t.hi[1] || last_y) {
+                    t.points.push(i as u32);
                 }
             }
         }
     }
-    tiles.retain(|t| !t.is_empty());
-    tiles
+    out.retain(|t| !t.points.is_empty());
+    out
+}
+
+/// Indices of the points in each tile (see [`tiles`]).
+pub fn tile_indices(points: &[Vec3], size: f32, overlap: f32) -> Vec<Vec<u32>> {
+    tiles(points, size, overlap).into_iter().map(|t| t.points).collect()
 }
 
 /// One tile's sample, ready for the network.

@@ -29,8 +29,8 @@ pub const STATE_FILE: &str = "training.json";
 /// How to train.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct TrainOptions {
-    /// Synth manifest (or the folder holding `manifest.json`).
-    pub data: PathBuf,
+    /// Synth sets: manifests, or folders holding `manifest.json`.
+    pub data: Vec<PathBuf>,
     /// Epochs in total (a resumed run continues up to this).
     pub epochs: usize,
     /// Tiles per batch.
@@ -182,9 +182,15 @@ pub fn train(config: &SegmentConfig, options: &TrainOptions, out: &Path, resume:
         (config.clone(), state, model)
     };
     let t = Instant::now();
-    let (train_tiles, val_tiles, scenes) = load_set(&manifest_path(&options.data), &config, options.val_fraction, options.seed)?;
+    let (mut train_tiles, mut val_tiles, mut scenes) = (Vec::new(), Vec::new(), 0);
+    for set in &options.data {
+        let (t, v, s) = load_set(&manifest_path(set), &config, options.val_fraction, options.seed)?;
+        train_tiles.extend(t);
+        val_tiles.extend(v);
+        scenes += s;
+    }
     if train_tiles.is_empty() {
-        bail!("{}: no training tiles (scenes too small for {} points per tile?)", options.data.display(), config.points_per_tile);
+        bail!("no training tiles in {:?} (scenes too small for {} points per tile?)", options.data, config.points_per_tile);
     }
     state.tiles = (train_tiles.len(), val_tiles.len());
     report(&format!(

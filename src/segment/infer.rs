@@ -1,0 +1,145 @@
+//! Segmentation of whole surveys: overlapping tiles, each sampled and run through the
+//! network, instances found per tile (centre NMS, embedding join), labels carried to the
+//! tile's unsampled points by their nearest sampled neighbour, and instances merged across
+//! overlaps. A tile keeps only the instances whose centre lies in its core (the tile less
+//! half the overlap on each side), so every block is owned by one tile; points claimed by
+//! two owners go to the larger. Unassigned points are −1. Memory grows with the points and
+//! one tile at a time, so 10M+ point surveys fit.
+
+use super::SegmentConfig;
+use super::cluster::{ClusterParams, TileOutputs, cluster};
+use super::model::SegmentNet;
+use super::tiles::{sample_tile, tiles as make_tiles};
+use super::train::{CONFIG_FILE, WEIGHTS_FILE};
+use anyhow::{Context, Result, bail};
+use burn::module::Module;
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use glam::Vec3;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// A trained model ready for inference.
+pub struct Segmenter {
+    /// Its configuration.
+    pub config: SegmentConfig,
+    model: SegmentNet,
+    device: Device,
+}
+
+/// Points with instance labels.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Segmentation {
+    /// Instance per point (1, 2, …; −1 none).
+    pub labels: Vec<i32>,
+    /// Number of instances.
+    pub instances: usize,
+    /// Tiles run.
+    pub tiles: usize,
+}
+
+/// Minimum points of a kept instance.
+pub const MIN_INSTANCE_POINTS: usize = 30;
+
+impl Segmenter {
+    /// Loads `config.json` and `model.bpk` from a model folder.
+    pub fn load(dir: &Path) -> Result<Segmenter> {
+        let cfg_path = dir.join(CONFIG_FILE);
+        let text = std::fs::read_to_string(&cfg_path).with_context(|| format!("reading {}", cfg_path.display()))?;
+        let config: SegmentConfig = serde_json::from_str(&text).with_context(|| format!("{}: not a model config", cfg_path.display()))?;
+        let weights = dir.join(WEIGHTS_FILE);
+        if !weights.exists() {
+            bail!("{}: no weights (train a model with `blockscan train`)", weights.display());
+        }
+        let device = Device::flex();
+        let record = burn::store::ModuleRecord::load(&weights).map_err(|e| anyhow::anyhow!("{}: {e:?}", weights.display()))?;
+        let model = SegmentNet::new(&config, &device)
+            .try_load_record(record)
+            .map_err(|e| anyhow::anyhow!("{}: weights do not fit the config: {e:?}", weights.display()))?;
+        Ok(Segmenter { config, model, device })
+    }
+
+    /// Segments points (scene-local metres) with their sensor codes (0 UAV, 1 MBES).
+    /// `progress` gets the share of tiles done; `cancel` stops between tiles (an error).
+    pub fn segment(&self, points: &[Vec3], sensor: &[i32], seed: u64, progress: &dyn Fn(f32), cancel: &AtomicBool) -> Result<Segmentation> {
+        let c = &self.config;
+        let h = c.ref_height_m as f32;
+        let (size, overlap) = (c.tile_size_h as f32 * h, c.tile_overlap_h as f32 * h);
+        let tiles = make_tiles(points, size, overlap);
+        let params = ClusterParams {
+            centre_threshold: c.centre_threshold,
+            nms_radius: c.nms_radius_h as f32,
+            join_radius: c.join_radius_h as f32,
+            join_embedding: c.join_embedding,
+        };
+        // Candidate instances: (owner score = points, global point indices).
+        let mut candidates: Vec<Vec<u32>> = Vec::new();
+        for (t, square) in tiles.iter().enumerate() {
+            let tile = &square.points;
+            if cancel.load(Ordering::Relaxed) {
+                bail!("cancelled");
+            }
+            progress(t as f32 / tiles.len().max(1) as f32);
+            if tile.len() < MIN_INSTANCE_POINTS {
+                continue;
+            }
+            let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (t as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            let sample = sample_tile(points, &|i| sensor.get(i).copied().unwrap_or(2), tile, c.points_per_tile, c.k, h, &mut rng);
+            let n = c.points_per_tile;
+            let x = Tensor::<2>::from_data(TensorData::new(sample.inputs.clone(), [n, SegmentConfig::INPUTS]), &self.device);
+            let nbr: Vec<i64> = sample.knn.iter().map(|&j| j as i64).collect();
+            let len = nbr.len();
+            let nbr = Tensor::<1, Int>::from_data(TensorData::new(nbr, [len]), &self.device);
+            let out = self.model.forward(x, nbr, 1, c.k);
+            let score: Vec<f32> = out.score.into_data().try_to_vec::<f32>().unwrap_or_default();
+            let block: Vec<f32> = burn::tensor::activation::sigmoid(out.block_logit).into_data().try_to_vec::<f32>().unwrap_or_default();
+            let emb: Vec<f32> = out.embedding.into_data().try_to_vec::<f32>().unwrap_or_default();
+            if score.len() != n || block.len() != n || emb.len() != n * c.embed_dim {
+                bail!("the network returned outputs of the wrong size");
+            }
+            let o = TileOutputs { local: &sample.local, score: &score, block: &block, embedding: &emb, dim: c.embed_dim };
+            let (labels, centres) = cluster(&o, &params);
+            let owned: Vec<bool> =
+                centres.iter().map(|&ci| square.core_contains(points[sample.source[ci] as usize], 0.5 * overlap)).collect();
+            // Carry labels to every point of the tile: nearest sampled point.
+            let mut members: Vec<Vec<u32>> = vec![Vec::new(); centres.len()];
+            for &gi in tile.iter() {
+                let p = (points[gi as usize] - sample.centre) / h;
+                let mut best = (f32::INFINITY, -1i32);
+                for (si, q) in sample.local.iter().enumerate() {
+                    let d = p.distance_squared(*q);
+                    if d < best.0 {
+                        best = (d, labels[si]);
+                    }
+                }
+                if best.1 >= 0 && owned[best.1 as usize] {
+                    members[best.1 as usize].push(gi);
+                }
+            }
+            candidates.extend(members.into_iter().filter(|m| m.len() >= MIN_INSTANCE_POINTS));
+        }
+        progress(1.0);
+        // Larger instances first claim their points; a candidate mostly claimed is dropped.
+        candidates.sort_by(|a, b| b.len().cmp(&a.len()).then(a.first().cmp(&b.first())));
+        let mut labels = vec![-1i32; points.len()];
+        let mut next = 1;
+        for m in candidates {
+            let free: Vec<u32> = m.iter().copied().filter(|&i| labels[i as usize] < 0).collect();
+            if free.len() < MIN_INSTANCE_POINTS || free.len() * 2 < m.len() {
+                continue;
+            }
+            for i in free {
+                labels[i as usize] = next;
+            }
+            next += 1;
+        }
+        Ok(Segmentation { labels, instances: (next - 1) as usize, tiles: tiles.len() })
+    }
+
+    /// The model's parameters, for reporting.
+    pub fn parameters(&self) -> usize {
+        self.model.num_params()
+    }
+}
+
