@@ -236,12 +236,82 @@ impl SensorProfile {
         Ok(())
     }
 
-    /// The profile as TOML, with the defaults' documentation as comments.
+    /// The profile as TOML, every key with its meaning and unit as a comment.
     pub fn to_toml(&self) -> String {
         let body = toml::to_string_pretty(self).unwrap_or_default();
-        format!(
-            "# blockscan sensor profile. Units: metres, degrees, points per m² of occupied plan area.\n\
-             # Keys left out keep their defaults; see `blockscan synth --help`.\n{body}"
-        )
+        let mut out = String::from(
+            "# blockscan sensor profile (`blockscan synth --profile FILE`). Keys left out keep the\n\
+             # defaults shown here (`blockscan synth --print-profile`). Densities are points per m² of\n\
+             # occupied plan area (1 m cells), as `blockscan info` reports them.\n",
+        );
+        let mut section = "";
+        for line in body.lines() {
+            if let Some(name) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+                section = if name == "uav" { "uav" } else { "mbes" };
+                out.push_str(&format!("\n{line}  # {}\n", if section == "uav" { "UAV photogrammetry (above the water level)" } else { "multibeam echo-sounder (below the water level)" }));
+                continue;
+            }
+            let key = line.split('=').next().unwrap_or("").trim();
+            match KEY_DOCS.iter().find(|(sec, k, _)| *k == key && (sec.is_empty() || *sec == section)) {
+                Some((_, _, doc)) if !key.is_empty() => out.push_str(&format!("{line:<32} # {doc}\n")),
+                _ if line.trim().is_empty() => {}
+                _ => {
+                    out.push_str(line);
+                    out.push('\n');
+                }
+            }
+        }
+        out
+    }
+}
+
+/// One-line meaning and unit of every profile key, for [`SensorProfile::to_toml`].
+const KEY_DOCS: &[(&str, &str, &str)] = &[
+    ("", "water_level_m", "water level, scene z (m)"),
+    ("uav", "density_per_m2", "target mean density (points/m²)"),
+    ("uav", "noise_sigma_m", "σ of the isotropic Gaussian noise (m)"),
+    ("uav", "outlier_fraction", "share of mismatched points"),
+    ("uav", "outlier_range_m", "largest mismatch along the viewing ray (m)"),
+    ("uav", "altitude_m", "flying height above the water level (m)"),
+    ("uav", "nadir_grid", "nadir stations per plan axis (grid)"),
+    ("uav", "oblique_stations", "oblique stations on a ring"),
+    ("uav", "oblique_tilt_deg", "tilt of the oblique views from the vertical (°)"),
+    ("uav", "min_view_elevation_deg", "smallest angle between a view ray and the surface (°)"),
+    ("uav", "min_views", "stations that must see a point"),
+    ("uav", "oversample", "rays cast per kept point before thinning"),
+    ("mbes", "density_per_m2", "target mean density (points/m²)"),
+    ("mbes", "noise_sigma_m", "σ of the noise at the surface (m)"),
+    ("mbes", "noise_per_depth", "growth of σ per metre of depth (m/m)"),
+    ("mbes", "outlier_fraction", "share of spikes"),
+    ("mbes", "outlier_range_m", "largest spike along the beam (m)"),
+    ("mbes", "swath_half_angle_deg", "half opening of the swath about the head axis (°)"),
+    ("mbes", "head_tilt_deg", "head tilt towards the breakwater (°)"),
+    ("mbes", "beam_width_deg", "beam width (°); soundings average their footprint"),
+    ("mbes", "footprint_rays", "returns averaged per sounding"),
+    ("mbes", "draft_m", "transducer depth below the water level (m)"),
+    ("mbes", "min_track_depth_m", "ship tracks only where the water is this deep (m)"),
+    ("mbes", "track_spacing_m", "spacing of the ship tracks (m)"),
+    ("mbes", "tracks", "number of ship tracks"),
+    ("mbes", "oversample", "soundings cast per kept point before thinning"),
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_profile_is_the_default_and_documents_every_key() {
+        let text = SensorProfile::default().to_toml();
+        let parsed: SensorProfile = toml::from_str(&text).expect("parses");
+        assert_eq!(parsed, SensorProfile::default());
+        for line in text.lines().filter(|l| l.contains('=') && !l.starts_with('#')) {
+            assert!(line.contains('#'), "undocumented: {line}");
+        }
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/profiles/default.toml");
+        if std::env::var_os("BLOCKSCAN_BLESS").is_some() {
+            std::fs::write(path, &text).expect("bless");
+        }
+        let shipped = std::fs::read_to_string(path).expect("assets/profiles/default.toml");
+        assert_eq!(shipped, text, "regenerate with BLOCKSCAN_BLESS=1 cargo test --lib profile");
     }
 }
