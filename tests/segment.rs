@@ -3,6 +3,8 @@
 
 use blockscan::catalog::Catalog;
 use blockscan::segment::SegmentConfig;
+use blockscan::segment::infer::Segmenter;
+use std::sync::atomic::AtomicBool;
 use blockscan::segment::train::{STATE_FILE, TrainOptions, TrainState, WEIGHTS_FILE, train};
 use blockscan::synth::write::{MANIFEST_FORMAT, Manifest, WriteOptions, write_manifest, write_scene};
 use blockscan::synth::{SynthConfig, make_scene};
@@ -49,6 +51,27 @@ fn training_lowers_the_loss_checkpoints_and_resumes() {
     let saved: TrainState = serde_json::from_str(&std::fs::read_to_string(out.path().join(STATE_FILE)).expect("state")).expect("json");
     assert_eq!(saved.history.len(), 4);
     assert_eq!(saved.history[..3].iter().map(|r| r.loss).collect::<Vec<_>>(), state.history.iter().map(|r| r.loss).collect::<Vec<_>>());
+
+    // The saved model segments a whole scene: one label per point, deterministic.
+    let seg = Segmenter::load(out.path()).expect("load");
+    let scene = blockscan::segment::dataset::read_scene(
+        data.path(),
+        &blockscan::synth::write::read_manifest(&data.path().join("manifest.json")).expect("manifest").0.scenes[0],
+    )
+    .expect("scene");
+    let cancel = AtomicBool::new(false);
+    let a = seg.segment(&scene.points, &scene.sensor, 1, &|_| {}, &cancel).expect("segment");
+    let b = seg.segment(&scene.points, &scene.sensor, 1, &|_| {}, &cancel).expect("segment");
+    assert_eq!(a.labels.len(), scene.points.len());
+    assert_eq!(a, b);
+    assert!(a.tiles >= 1);
+    cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+    assert!(seg.segment(&scene.points, &scene.sensor, 1, &|_| {}, &cancel).is_err(), "cancel stops it");
+    // A folder without weights is an error naming it.
+    let empty = tempfile::tempdir().expect("tmp");
+    std::fs::copy(out.path().join("config.json"), empty.path().join("config.json")).expect("copy");
+    let Err(e) = Segmenter::load(empty.path()) else { panic!("no error") };
+    assert!(format!("{e:#}").contains("model.bpk"), "{e:#}");
 }
 
 #[test]
