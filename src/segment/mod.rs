@@ -8,6 +8,7 @@
 //! ground BCE) → [`train`] (Adam, checkpoints, validation P/R) and [`cluster`] (centres by
 //! score and NMS, points to the nearest centre in embedding space).
 
+pub mod classical;
 pub mod cluster;
 pub mod config;
 pub mod dataset;
