@@ -11,3 +11,4 @@ pub mod eval;
 pub mod fs;
 pub mod geom;
 pub mod plan;
+pub mod pose;

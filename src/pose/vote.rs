@@ -1,0 +1,118 @@
+//! Voting: every scene reference point pairs with the scene points within the model
+//! diameter; each pair's feature looks up the model pairs with a similar feature and votes
+//! for (model reference point, rotation angle θ about the normal). The peak of each
+//! reference point's accumulator is one pose hypothesis.
+//!
+//! Improvements over Drost et al. 2010 (after Hinterstoisser et al. 2016 and Vidal et al.
+//! 2018): pairs only within the model diameter (kiddo radius query); votes spread to the
+//! neighbouring feature bins the feature lies close to ([`Quantizer::spread_keys`]);
+//! duplicate votes suppressed — a scene pair whose (feature bin, planar-angle bin) was
+//! already seen from the same reference point casts no votes, since it would repeat the
+//! same ones.
+
+use super::model::PoseModel;
+use super::ppf::{feature, planar_angle, to_x_frame};
+use glam::{DMat3, DVec3, Quat, Vec3};
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+
+/// A pose hypothesis: `point_in_segment = rotation · point_in_block + translation`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hypothesis {
+    /// Rotation `world_from_block` (segment frame).
+    pub rotation: DMat3,
+    /// Translation (segment frame, m).
+    pub translation: DVec3,
+    /// Votes of the accumulator peak.
+    pub votes: u32,
+}
+
+/// Counters of one voting run (for the benchmark).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct VoteStats {
+    /// Scene pairs formed.
+    pub pairs: u64,
+    /// Scene pairs skipped as duplicates.
+    pub duplicates: u64,
+    /// Votes cast.
+    pub votes: u64,
+}
+
+/// One hypothesis per reference point (in `references` order; reference points without
+/// any vote give none). `points`/`normals` are the subsampled scene, `tree` indexes them.
+pub fn vote(
+    model: &PoseModel,
+    points: &[Vec3],
+    normals: &[Vec3],
+    tree: &ImmutableKdTree<f32, 3>,
+    references: &[usize],
+) -> (Vec<Hypothesis>, VoteStats) {
+    let q = &model.quantizer;
+    let nb = q.alpha_bins as usize;
+    let mut acc = vec![0u32; model.points.len() * nb];
+    let mut seen = vec![0u32; q.key_count()];
+    let mut touched: Vec<u32> = Vec::new();
+    let mut keys = Vec::with_capacity(16);
+    let mut stats = VoteStats::default();
+    let radius2 = model.diameter * model.diameter;
+    let mut out = Vec::with_capacity(references.len());
+    for &r in references {
+        let (Some(&pr), Some(&nr)) = (points.get(r), normals.get(r)) else { continue };
+        let rs = to_x_frame(nr);
+        acc.fill(0);
+        let neighbours = tree.query(&pr.to_array()).within::<SquaredEuclidean<f32>>(radius2).unsorted().execute();
+        for nbr in &neighbours {
+            let j = nbr.item as usize;
+            if j == r {
+                continue;
+            }
+            let (Some(&pj), Some(&nj)) = (points.get(j), normals.get(j)) else { continue };
+            let Some(f) = feature(pr, nr, pj, nj) else { continue };
+            let Some(base) = q.key(f) else { continue };
+            stats.pairs += 1;
+            let phi_s = planar_angle(pr, rs, pj);
+            let bit = 1u32 << q.alpha_bin(phi_s);
+            let flags = &mut seen[base as usize];
+            if *flags & bit != 0 {
+                stats.duplicates += 1;
+                continue;
+            }
+            if *flags == 0 {
+                touched.push(base);
+            }
+            *flags |= bit;
+            q.spread_keys(f, &mut keys);
+            for &key in &keys {
+                let entries = model.pairs(key);
+                stats.votes += entries.len() as u64;
+                for e in entries {
+                    let b = q.alpha_bin(e.phi - phi_s) as usize;
+                    if let Some(cell) = acc.get_mut(e.reference as usize * nb + b) {
+                        *cell += 1;
+                    }
+                }
+            }
+        }
+        for &k in &touched {
+            seen[k as usize] = 0;
+        }
+        touched.clear();
+        // The first maximum: deterministic.
+        let mut best = (0usize, 0u32);
+        for (i, &v) in acc.iter().enumerate() {
+            if v > best.1 {
+                best = (i, v);
+            }
+        }
+        if best.1 == 0 {
+            continue;
+        }
+        let (mi, bin) = (best.0 / nb, (best.0 % nb) as u32);
+        let (Some(&pm), Some(&nm)) = (model.points.get(mi), model.normals.get(mi)) else { continue };
+        let theta = q.alpha_of_bin(bin);
+        let rotation: Quat = rs.inverse() * Quat::from_rotation_x(-theta) * to_x_frame(nm);
+        let rotation = DMat3::from_quat(rotation.as_dquat().normalize());
+        let translation = pr.as_dvec3() - rotation * pm.as_dvec3();
+        out.push(Hypothesis { rotation, translation, votes: best.1 });
+    }
+    (out, stats)
+}
