@@ -96,7 +96,7 @@ pub struct ModelParams {
 
 impl Default for ModelParams {
     fn default() -> Self {
-        ModelParams { distance_step_rel: 0.05, angle_bins: 30, normal_angle_deg: 30.0 }
+        ModelParams { distance_step_rel: 0.05, angle_bins: 30, normal_angle_deg: 45.0 }
     }
 }
 
@@ -107,6 +107,9 @@ pub struct FitParams {
     pub model: ModelParams,
     /// Neighbours of the scene normal estimate.
     pub normal_k: usize,
+    /// Scene subsampling keeps points of one cell whose normals differ by more than this
+    /// (180: one point per cell; noisy scene normals would otherwise keep many).
+    pub scene_normal_angle_deg: f32,
     /// Share of the subsampled scene points used as voting references.
     pub reference_fraction: f32,
     /// Fewest and most references.
@@ -136,9 +139,10 @@ impl Default for FitParams {
         FitParams {
             model: ModelParams::default(),
             normal_k: 12,
+            scene_normal_angle_deg: 180.0,
             reference_fraction: 0.2,
             min_references: 12,
-            max_references: 80,
+            max_references: 25,
             min_points: 30,
             cluster_distance_rel: 0.1,
             cluster_angle_deg: 15.0,
@@ -197,6 +201,12 @@ pub struct StageTimes {
     pub icp: Duration,
     /// Scores.
     pub score: Duration,
+    /// Scene pairs formed in voting.
+    pub pairs: u64,
+    /// Scene pairs skipped as duplicates.
+    pub duplicate_pairs: u64,
+    /// Votes cast.
+    pub votes: u64,
 }
 
 impl std::ops::AddAssign for StageTimes {
@@ -206,6 +216,9 @@ impl std::ops::AddAssign for StageTimes {
         self.cluster += o.cluster;
         self.icp += o.icp;
         self.score += o.score;
+        self.pairs += o.pairs;
+        self.duplicate_pairs += o.duplicate_pairs;
+        self.votes += o.votes;
     }
 }
 
@@ -313,7 +326,7 @@ fn fit_type(
     let ordered_pts: Vec<Vec3> = order.iter().map(|&i| points[i]).collect();
     let ordered_nrm: Vec<Vec3> = order.iter().map(|&i| normals[i]).collect();
     let cell = model.quantizer.distance_step;
-    let kept = subsample::subsample(&ordered_pts, &ordered_nrm, cell, params.model.normal_angle_deg.to_radians());
+    let kept = subsample::subsample(&ordered_pts, &ordered_nrm, cell, params.scene_normal_angle_deg.to_radians());
     let sp: Vec<Vec3> = kept.iter().map(|&i| ordered_pts[i]).collect();
     let sn: Vec<Vec3> = kept.iter().map(|&i| ordered_nrm[i]).collect();
     if sp.len() < 3 {
@@ -327,8 +340,11 @@ fn fit_type(
         .min(sp.len());
     // `sp` is already in random order: its prefix is a random subset, spread by the cells.
     let references: Vec<usize> = (0..n_ref).collect();
-    let (hypotheses, _stats) = vote::vote(model, &sp, &sn, &scene_tree, &references);
+    let (hypotheses, stats) = vote::vote(model, &sp, &sn, &scene_tree, &references);
     times.vote += t.elapsed();
+    times.pairs += stats.pairs;
+    times.duplicate_pairs += stats.duplicates;
+    times.votes += stats.votes;
 
     let t = Instant::now();
     let clusters = cluster::cluster(

@@ -15,15 +15,16 @@ use glam::Vec3;
 use std::path::{Path, PathBuf};
 
 /// Magic and version of cache files.
-const CACHE_MAGIC: &[u8; 8] = b"BSPPF01\0";
+const CACHE_MAGIC: &[u8; 8] = b"BSPPF02\0";
 
 /// One table entry: a model pair seen from its reference point.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PairEntry {
     /// Index of the reference model point.
     pub reference: u32,
-    /// Planar angle φ of the pair (radians).
-    pub phi: f32,
+    /// Planar angle φ of the pair in units of the angle step, shifted into
+    /// `[alpha_bins, 2·alpha_bins)` so that voting needs no floating-point modulo.
+    pub phi_bins: f32,
 }
 
 /// Everything PPF matching needs of one block type.
@@ -167,7 +168,11 @@ impl PoseModel {
             let quantizer = model_quantizer(block, params);
             if offsets.len() == quantizer.key_count() + 1
                 && offsets.last().copied() == Some(entries.len() as u32)
-                && entries.iter().all(|e| (e.reference as usize) < points.len())
+                && entries.iter().all(|e| {
+                    (e.reference as usize) < points.len()
+                        && e.phi_bins >= quantizer.alpha_bins as f32
+                        && e.phi_bins < 2.0 * quantizer.alpha_bins as f32
+                })
             {
                 return Self::assemble(block, params, quantizer, points, normals, offsets, entries);
             }
@@ -210,7 +215,9 @@ fn build_table(q: &Quantizer, points: &[Vec3], normals: &[Vec3]) -> (Vec<u32>, V
             }
             let Some(f) = feature(p1, n1, p2, n2) else { continue };
             let Some(key) = q.key(f) else { continue };
-            keyed.push((key, PairEntry { reference: i as u32, phi: planar_angle(p1, r1, p2) }));
+            let phi = planar_angle(p1, r1, p2).rem_euclid(std::f32::consts::TAU) / q.angle_step;
+            let phi_bins = (phi + q.alpha_bins as f32).min(2.0 * q.alpha_bins as f32 - 1e-3);
+            keyed.push((key, PairEntry { reference: i as u32, phi_bins }));
         }
     }
     keyed.sort_by_key(|e| e.0);
@@ -241,7 +248,7 @@ fn encode_cache(m: &PoseModel) -> Vec<u8> {
     }
     for e in &m.entries {
         push_u32(&mut out, e.reference);
-        out.extend_from_slice(&e.phi.to_le_bytes());
+        out.extend_from_slice(&e.phi_bins.to_le_bytes());
     }
     out
 }
@@ -299,8 +306,8 @@ fn decode_cache(bytes: &[u8]) -> Option<Decoded> {
     let mut entries = Vec::with_capacity(ne);
     for _ in 0..ne {
         let reference = r.u32()?;
-        let phi = r.f32()?;
-        entries.push(PairEntry { reference, phi });
+        let phi_bins = r.f32()?;
+        entries.push(PairEntry { reference, phi_bins });
     }
     Some((points, normals, offsets, entries))
 }

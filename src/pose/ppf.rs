@@ -13,6 +13,9 @@
 use glam::{Quat, Vec3};
 use std::f32::consts::{PI, TAU};
 
+/// A feature within this fraction of a bin of a bin boundary also looks up the bin across.
+pub const SPREAD_MARGIN: f32 = 0.25;
+
 /// Quantisation of features and planar angles.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Quantizer {
@@ -80,8 +83,8 @@ impl Quantizer {
         self.key_of(u.map(|x| x.floor() as i64))
     }
 
-    /// The key of `f` and those of the neighbouring bins it lies close to (within a third
-    /// of a bin of the boundary, per dimension): vote spreading after Vidal et al. 2018,
+    /// The key of `f` and those of the neighbouring bins it lies close to (within
+    /// [`SPREAD_MARGIN`] of a bin of the boundary, per dimension): vote spreading after Vidal et al. 2018,
     /// which keeps the lookups at 1–16 instead of Hinterstoisser's 81. Written into `out`.
     pub fn spread_keys(&self, f: [f32; 4], out: &mut Vec<u32>) {
         out.clear();
@@ -92,10 +95,10 @@ impl Quantizer {
             let b = u[dim].floor();
             let frac = u[dim] - b;
             options[dim][0] = b as i64;
-            if frac < 1.0 / 3.0 {
+            if frac < SPREAD_MARGIN {
                 options[dim][1] = b as i64 - 1;
                 counts[dim] = 2;
-            } else if frac > 2.0 / 3.0 {
+            } else if frac > 1.0 - SPREAD_MARGIN {
                 options[dim][1] = b as i64 + 1;
                 counts[dim] = 2;
             }

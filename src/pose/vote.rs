@@ -70,7 +70,11 @@ pub fn vote(
             let Some(base) = q.key(f) else { continue };
             stats.pairs += 1;
             let phi_s = planar_angle(pr, rs, pj);
-            let bit = 1u32 << q.alpha_bin(phi_s);
+            let sbin = q.alpha_bin(phi_s);
+            let bit = 1u32 << sbin;
+            // φ_s in bins within [0, nb); entries hold φ_m + nb in [nb, 2nb): the difference
+            // lies in (0, 2nb) and one conditional subtraction wraps it.
+            let phi_s_bins = phi_s.rem_euclid(std::f32::consts::TAU) / q.angle_step;
             let flags = &mut seen[base as usize];
             if *flags & bit != 0 {
                 stats.duplicates += 1;
@@ -85,8 +89,11 @@ pub fn vote(
                 let entries = model.pairs(key);
                 stats.votes += entries.len() as u64;
                 for e in entries {
-                    let b = q.alpha_bin(e.phi - phi_s) as usize;
-                    if let Some(cell) = acc.get_mut(e.reference as usize * nb + b) {
+                    let mut b = (e.phi_bins - phi_s_bins) as usize;
+                    if b >= nb {
+                        b -= nb;
+                    }
+                    if let Some(cell) = acc.get_mut(e.reference as usize * nb + b.min(nb - 1)) {
                         *cell += 1;
                     }
                 }
