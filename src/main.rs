@@ -21,6 +21,8 @@ enum Command {
     Blocks(cli::blocks::BlocksArgs),
     /// Compare a plan with a truth plan: segmentation, pose, detection, type metrics.
     Eval(cli::eval::EvalArgs),
+    /// Fit the pose and type of every segment of labelled clouds (PPF + ICP).
+    Fit(cli::fit::FitArgs),
     /// Benchmarks that print a table.
     Bench(cli::bench::BenchArgs),
 }
@@ -32,6 +34,7 @@ fn main() -> std::process::ExitCode {
         Command::Convert(a) => cli::convert::run(a),
         Command::Blocks(a) => cli::blocks::run(a),
         Command::Eval(a) => cli::eval::run(a),
+        Command::Fit(a) => cli::fit::run(a),
         Command::Bench(a) => cli::bench::run(a),
     };
     match result {

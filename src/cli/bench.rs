@@ -1,7 +1,13 @@
 //! `blockscan bench`: speed measurements that print a table (never asserted in tests).
 
-use crate::cloud::read_cloud;
-use anyhow::Result;
+use crate::catalog::Catalog;
+use crate::cloud::{Sensor, read_cloud};
+use crate::eval::{EvalOptions, LabelledPoints, evaluate};
+use crate::plan::{Block, Plan};
+use crate::pose::simulate::{SensorSim, grid_region, simulate};
+use crate::pose::{ModelParams, PoseModel};
+use anyhow::{Context, Result, bail};
+use glam::DVec3;
 use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -29,6 +35,51 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Time and accuracy of `fit` on a synthetic region: separated blocks at random
+    /// rotations on a grid, seen by a simulated sensor (visibility + Gaussian noise), the
+    /// truth labels as segments.
+    Fit(FitBench),
+}
+
+/// Arguments of `blockscan bench fit`.
+#[derive(clap::Args, Debug)]
+pub struct FitBench {
+    /// Block catalog.
+    #[arg(long, default_value = super::eval::DEFAULT_CATALOG)]
+    pub catalog: PathBuf,
+    /// Candidate types (comma-separated); the region's blocks take them in turn.
+    #[arg(long, value_delimiter = ',', default_value = "TP4,TP8")]
+    pub types: Vec<String>,
+    /// Blocks in the region.
+    #[arg(long, default_value_t = 50)]
+    pub blocks: usize,
+    /// Sensor simulated: uav (from above, 15 mm noise) or mbes (oblique, 25 mm noise).
+    #[arg(long, default_value = "uav", value_parser = super::sensor_arg)]
+    pub sensor: Sensor,
+    /// Surface samples per m² before visibility.
+    #[arg(long)]
+    pub density: Option<f64>,
+    /// Noise σ (m); default by sensor.
+    #[arg(long)]
+    pub noise: Option<f64>,
+    /// Seed of the region and of the fit.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Runs of the fit; the best wall time is reported.
+    #[arg(long, default_value_t = 1)]
+    pub repeat: usize,
+    /// Distance step of the PPF model as a fraction of the block diameter.
+    #[arg(long, default_value_t = ModelParams::default().distance_step_rel)]
+    pub distance_step: f32,
+    /// Angle bins over 360° of the PPF model.
+    #[arg(long, default_value_t = ModelParams::default().angle_bins)]
+    pub angle_bins: u32,
+    /// Voting reference points per segment and type.
+    #[arg(long)]
+    pub references: Option<usize>,
+    /// Write the region's cloud (PLY with `instance` and `type` fields) and truth plan here.
+    #[arg(long)]
+    pub write: Option<PathBuf>,
 }
 
 #[derive(Serialize)]
@@ -68,5 +119,131 @@ pub fn run(args: BenchArgs) -> Result<()> {
             }
             Ok(())
         }
+        BenchCommand::Fit(b) => bench_fit(&b),
     }
+}
+
+/// `blockscan bench fit`.
+fn bench_fit(b: &FitBench) -> Result<()> {
+    use super::fit::{FitOptions, Segment, block_of, fit_all, load_models};
+    let catalog = Catalog::load(&b.catalog)?;
+    let mut types = Vec::new();
+    for n in &b.types {
+        types.push(catalog.get(n.trim()).with_context(|| format!("no block type {n:?} in {}", b.catalog.display()))?);
+    }
+    if types.is_empty() {
+        bail!("no types");
+    }
+    let (density, noise, view) = match b.sensor {
+        Sensor::Mbes => (b.density.unwrap_or(300.0), b.noise.unwrap_or(0.025), DVec3::new(0.4, 0.0, 1.0).normalize()),
+        _ => (b.density.unwrap_or(400.0), b.noise.unwrap_or(0.015), DVec3::Z),
+    };
+    let spacing = types.iter().map(|t| t.diameter).fold(0.0, f64::max) + 0.2;
+    let region = grid_region(&types, b.blocks, spacing, 0.3, b.seed);
+    let t = Instant::now();
+    let (points, labels) = simulate(&region, &SensorSim { density_per_m2: density, noise_m: noise, view }, b.seed)?;
+    let sim_s = t.elapsed().as_secs_f64();
+    // Survey-like coordinates: the scene origin far away, points relative to it.
+    let origin = DVec3::new(-45_000.0, 120_000.0, 0.0);
+    let mut truth = Plan::new(origin, b.catalog.display().to_string());
+    for (i, p) in region.iter().enumerate() {
+        truth.blocks.push(Block::new(i as u32 + 1, p.block.name.clone(), origin + p.position, p.rotation));
+    }
+    let ids: Vec<i32> = labels.iter().map(|&l| l + 1).collect();
+    if let Some(dir) = &b.write {
+        write_region(dir, &points, &ids, &region, &truth)?;
+    }
+
+    let model_params = ModelParams { distance_step_rel: b.distance_step, angle_bins: b.angle_bins, ..ModelParams::default() };
+    let cache = tempfile::tempdir()?;
+    let t = Instant::now();
+    let models = load_models(&catalog, Some(&b.types), &model_params, cache.path())?;
+    let build_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let _cached = load_models(&catalog, Some(&b.types), &model_params, cache.path())?;
+    let cached_s = t.elapsed().as_secs_f64();
+    let candidates: Vec<&PoseModel> = models.iter().collect();
+
+    let mut segments: Vec<Segment> = (1..=region.len() as i32).map(|id| Segment { id, points: Vec::new(), sensor: b.sensor }).collect();
+    for (p, &id) in points.iter().zip(&ids) {
+        if let Some(s) = segments.get_mut(id as usize - 1) {
+            s.points.push(*p);
+        }
+    }
+    let options = FitOptions { seed: b.seed, noise: Some(noise as f32), min_points: 30, model: model_params, references: b.references };
+    let mut best_wall = f64::INFINITY;
+    let mut result = None;
+    for _ in 0..b.repeat.max(1) {
+        let t = Instant::now();
+        let r = fit_all(&segments, &candidates, &options, false);
+        best_wall = best_wall.min(t.elapsed().as_secs_f64());
+        result = Some(r);
+    }
+    let Some((fits, times)) = result else { bail!("no run") };
+    let mut plan = Plan::new(origin, b.catalog.display().to_string());
+    let mut failed = 0;
+    for (seg, f) in segments.iter().zip(&fits) {
+        match f {
+            Ok(f) => plan.blocks.push(block_of(seg.id, f, origin)),
+            Err(_) => failed += 1,
+        }
+    }
+    let lp = LabelledPoints { origin, points: &points, predicted: &ids, truth: Some(&ids) };
+    let report = evaluate(&truth, &plan, &catalog, Some(&lp), &EvalOptions::default())?;
+
+    let n = segments.len().max(1) as f64;
+    let ms = |d: std::time::Duration| d.as_secs_f64() * 1000.0;
+    println!("region: {} blocks ({}), {} points, sensor {} (density {density}/m², noise {:.0} mm), simulated in {sim_s:.2} s; {} threads", region.len(), b.types.join("+"), points.len(), b.sensor.name(), noise * 1000.0, rayon::current_num_threads());
+    println!();
+    println!("| stage | total s (summed over threads) | ms per segment |");
+    println!("|---|---:|---:|");
+    println!("| model build ({} types, once) | {build_s:.3} | - |", models.len());
+    println!("| model load from cache | {cached_s:.3} | - |");
+    for (name, d) in [("normals + index", times.normals), ("subsample + vote", times.vote), ("cluster", times.cluster), ("ICP", times.icp), ("scores", times.score)] {
+        println!("| {name} | {:.3} | {:.2} |", d.as_secs_f64(), ms(d) / n);
+    }
+    println!("| **fit wall time** (best of {}) | **{best_wall:.3}** | {:.2} |", b.repeat.max(1), best_wall * 1000.0 / n);
+    println!();
+    println!("PPF: distance step {} × diameter, {} angle bins, {} references per segment and type", b.distance_step, b.angle_bins, b.references.unwrap_or(crate::pose::FitParams::default().max_references));
+    println!("votes cast: {:.1} M ({:.2} M per segment); scene pairs {} (duplicates skipped {})", times.votes as f64 / 1e6, times.votes as f64 / 1e6 / n, times.pairs, times.duplicate_pairs);
+    let pose = &report.pose;
+    let pct = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{:.1} %", 100.0 * x));
+    let med = |v: &Option<crate::eval::ErrorStats>| v.as_ref().map_or("-".to_string(), |s| format!("{:.1} / {:.1}", s.median, s.max));
+    println!();
+    println!("| sensor | blocks | fitted | correct (ADD-S < 0.1 H) | strictly correct | type accuracy | translation mm (median / max) | rotation ° (median / max) |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|");
+    println!(
+        "| {} | {} | {} | {} | {} | {} | {} | {} |",
+        b.sensor.name(),
+        truth.blocks.len(),
+        plan.blocks.len(),
+        pct(pose.correct.recall),
+        pct(pose.strictly_correct.recall),
+        pct(pose.type_accuracy),
+        med(&pose.translation_mm),
+        med(&pose.rotation_deg)
+    );
+    if failed > 0 {
+        println!("{failed} segment(s) failed to fit");
+    }
+    Ok(())
+}
+
+/// Writes the region's cloud (with `instance` and `type` fields) and its truth plan.
+fn write_region(dir: &std::path::Path, points: &[glam::Vec3], ids: &[i32], region: &[crate::pose::simulate::Placed<'_>], truth: &Plan) -> Result<()> {
+    use crate::cloud::{Cloud, Field, FieldValues, write_ply};
+    std::fs::create_dir_all(dir)?;
+    let origin = DVec3::from_array(truth.origin);
+    let mut cloud = Cloud::new(Sensor::Uav);
+    cloud.points = points.to_vec();
+    cloud.recompute_bounds(origin);
+    let type_index = |id: i32| -> i32 {
+        let name = region.get(id as usize - 1).map(|p| p.block.name.as_str()).unwrap_or("");
+        truth.blocks.iter().position(|b| b.type_name == name).map_or(-1, |i| i as i32)
+    };
+    cloud.fields.push(Field { name: "instance".into(), values: FieldValues::Int(ids.to_vec()) });
+    cloud.fields.push(Field { name: "type".into(), values: FieldValues::Int(ids.iter().map(|&i| type_index(i)).collect()) });
+    write_ply(&dir.join("region.ply"), origin, &cloud)?;
+    crate::plan::write_plan(&dir.join("truth.json"), truth)?;
+    Ok(())
 }

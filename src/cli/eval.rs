@@ -70,7 +70,7 @@ pub fn catalog_path(given: Option<&Path>, truth_file: &Path, truth: &Plan) -> Pa
 }
 
 /// The integer ids of field `name` in `cloud` (floats must be whole numbers).
-fn instance_ids(cloud: &Cloud, path: &Path, name: &str) -> Result<Vec<i32>> {
+pub(crate) fn instance_ids(cloud: &Cloud, path: &Path, name: &str) -> Result<Vec<i32>> {
     let Some(field) = cloud.field(name) else {
         bail!("{}: no per-point field {name:?} (fields: {})", path.display(), cloud.field_names().join(" "));
     };

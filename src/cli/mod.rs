@@ -5,6 +5,7 @@ pub mod bench;
 pub mod blocks;
 pub mod convert;
 pub mod eval;
+pub mod fit;
 pub mod info;
 
 use crate::cloud::{Input, Sensor};

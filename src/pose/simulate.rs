@@ -73,3 +73,32 @@ pub fn simulate(blocks: &[Placed<'_>], sensor: &SensorSim, seed: u64) -> Result<
     }
     Ok((points, labels))
 }
+
+/// A uniformly random rotation (Shoemake's method) from `rng`.
+pub fn random_rotation(rng: &mut impl rand::Rng) -> DMat3 {
+    let (u1, u2, u3): (f64, f64, f64) = (rng.random(), rng.random(), rng.random());
+    let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
+    let t = std::f64::consts::TAU;
+    DMat3::from_quat(glam::DQuat::from_xyzw(a * (t * u2).sin(), a * (t * u2).cos(), b * (t * u3).sin(), b * (t * u3).cos()).normalize())
+}
+
+/// `count` blocks on a square grid, types taken in turn from `types`, at random rotations,
+/// their centres `spacing` apart (bounding spheres do not overlap when `spacing` exceeds
+/// the largest diameter) and up to ±`z_jitter` m in height. Deterministic in `seed`.
+pub fn grid_region<'a>(types: &[&'a BlockType], count: usize, spacing: f64, z_jitter: f64, seed: u64) -> Vec<Placed<'a>> {
+    use rand::Rng;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let side = (count as f64).sqrt().ceil().max(1.0) as usize;
+    let mut out = Vec::with_capacity(count);
+    if types.is_empty() {
+        return out;
+    }
+    for i in 0..count {
+        let block = types[i % types.len()];
+        let (gx, gy) = ((i % side) as f64, (i / side) as f64);
+        let rotation = random_rotation(&mut rng);
+        let z = if z_jitter > 0.0 { rng.random_range(-z_jitter..z_jitter) } else { 0.0 };
+        out.push(Placed { block, rotation, position: DVec3::new(gx * spacing, gy * spacing, z) });
+    }
+    out
+}
