@@ -12,3 +12,5 @@ pub mod fs;
 pub mod geom;
 pub mod plan;
 pub mod pose;
+pub mod preview;
+pub mod synth;
