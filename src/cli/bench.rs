@@ -105,6 +105,14 @@ pub struct FitBench {
     /// Voting reference points per segment and type.
     #[arg(long)]
     pub references: Option<usize>,
+    /// Instead of the grid region: scenes of `blockscan synth` (PLY with `instance` and
+    /// `sensor` fields; the truth plan `STEM.truth.json` beside each). Accuracy is reported
+    /// per sensor over the blocks with at least `--min-visible` of their surface covered.
+    #[arg(long = "scene")]
+    pub scenes: Vec<PathBuf>,
+    /// Share of a block's surface that must be covered by its points for the accuracy table.
+    #[arg(long, default_value_t = 0.3)]
+    pub min_visible: f64,
     /// Write the region's cloud (PLY with `instance` and `type` fields) and truth plan here.
     #[arg(long)]
     pub write: Option<PathBuf>,
@@ -150,6 +158,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             }
             Ok(())
         }
+        BenchCommand::Fit(b) if !b.scenes.is_empty() => bench_fit_scenes(&b),
         BenchCommand::Fit(b) => bench_fit(&b),
     }
 }
@@ -276,5 +285,136 @@ fn write_region(dir: &std::path::Path, points: &[glam::Vec3], ids: &[i32], regio
     cloud.fields.push(Field { name: "type".into(), values: FieldValues::Int(ids.iter().map(|&i| type_index(i)).collect()) });
     write_ply(&dir.join("region.ply"), origin, &cloud)?;
     crate::plan::write_plan(&dir.join("truth.json"), truth)?;
+    Ok(())
+}
+
+
+/// Accuracy counters of one sensor over scenes.
+#[derive(Default)]
+struct SensorTally {
+    blocks: usize,
+    fitted: usize,
+    correct: usize,
+    strict: usize,
+    type_ok: usize,
+    translation_mm: Vec<f64>,
+    rotation_deg: Vec<f64>,
+}
+
+/// `blockscan bench fit --scene ...`: fit synth scenes with their truth labels as segments.
+fn bench_fit_scenes(b: &FitBench) -> Result<()> {
+    use super::fit::{FitOptions, Segment, block_of, fit_all, load_models};
+    use crate::cloud::FieldValues;
+    use kiddo::{ImmutableKdTree, SquaredEuclidean};
+    use std::collections::BTreeMap;
+    let catalog = Catalog::load(&b.catalog)?;
+    let model_params = ModelParams { distance_step_rel: b.distance_step, angle_bins: b.angle_bins, ..ModelParams::default() };
+    let cache = tempfile::tempdir()?;
+    let models = load_models(&catalog, Some(&b.types), &model_params, cache.path())?;
+    let candidates: Vec<&PoseModel> = models.iter().collect();
+    let options = FitOptions { seed: b.seed, noise: b.noise.map(|n| n as f32), min_points: 30, model: model_params, references: b.references };
+    let mut tallies: BTreeMap<&'static str, SensorTally> = BTreeMap::new();
+    let mut all_times = crate::pose::StageTimes::default();
+    for path in &b.scenes {
+        let (cloud, origin) = read_cloud(path, None)?;
+        let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("scene");
+        let truth_path = path.with_file_name(format!("{stem}.truth.json"));
+        let truth = crate::plan::read_plan(&truth_path)?;
+        let ids = super::eval::instance_ids(&cloud, path, "instance")?;
+        let sensors: Vec<i32> = match cloud.field("sensor").map(|f| &f.values) {
+            Some(FieldValues::Int(v)) => v.clone(),
+            _ => vec![cloud.sensor.code(); cloud.len()],
+        };
+        let mut by_id: BTreeMap<i32, (Vec<glam::Vec3>, [usize; 3])> = BTreeMap::new();
+        for ((p, &id), &s) in cloud.points.iter().zip(&ids).zip(&sensors) {
+            if id >= 0 {
+                let e = by_id.entry(id).or_default();
+                e.0.push(*p);
+                if let Some(c) = e.1.get_mut(s.clamp(0, 2) as usize) {
+                    *c += 1;
+                }
+            }
+        }
+        let segments: Vec<Segment> = by_id
+            .into_iter()
+            .map(|(id, (points, c))| {
+                let k = (0..3).max_by_key(|&k| (c[k], std::cmp::Reverse(k))).unwrap_or(0);
+                Segment { id, points, sensor: Sensor::from_code(k as i32).unwrap_or(Sensor::Other) }
+            })
+            .collect();
+        let t = Instant::now();
+        let (fits, times) = fit_all(&segments, &candidates, &options, false);
+        let wall = t.elapsed().as_secs_f64();
+        all_times += times;
+        let mut plan = Plan::new(origin, b.catalog.display().to_string());
+        for (seg, f) in segments.iter().zip(&fits) {
+            if let Ok(f) = f {
+                plan.blocks.push(block_of(seg.id, f, origin));
+            }
+        }
+        let lp = LabelledPoints { origin, points: &cloud.points, predicted: &ids, truth: Some(&ids) };
+        let report = evaluate(&truth, &plan, &catalog, Some(&lp), &EvalOptions::default())?;
+        let pairs: BTreeMap<u32, &crate::eval::PairErrors> = report.pose.pairs.iter().map(|p| (p.truth_id, p)).collect();
+        // Surface coverage of each truth block by its own points.
+        for tb in &truth.blocks {
+            let Some(seg) = segments.iter().find(|s| s.id == tb.id as i32) else { continue };
+            let Some(bt) = catalog.get(&tb.type_name) else { continue };
+            let entries: Vec<[f32; 3]> = seg.points.iter().map(|p| p.to_array()).collect();
+            let Ok(tree) = ImmutableKdTree::<f32, 3>::new_from_slice(&entries) else { continue };
+            let r = tb.rotation_matrix();
+            let x = tb.position_vec() - origin;
+            let stride = bt.samples.len().div_ceil(1024).max(1);
+            let (mut n, mut hit) = (0usize, 0usize);
+            for (sp, _) in bt.samples.iter().step_by(stride) {
+                let w = (r * sp.as_dvec3() + x).as_vec3();
+                let nn = tree.query(&w.to_array()).nearest_one::<SquaredEuclidean<f32>>().execute();
+                n += 1;
+                hit += usize::from(nn.distance <= 0.06 * 0.06);
+            }
+            let coverage = hit as f64 / n.max(1) as f64;
+            let all = match seg.sensor {
+                Sensor::Uav => "uav, all blocks",
+                Sensor::Mbes => "mbes, all blocks",
+                Sensor::Other => "other, all blocks",
+            };
+            let rows: &[&'static str] = if coverage >= b.min_visible { &[seg.sensor.name(), all] } else { &[all] };
+            for &row in rows {
+                let tally = tallies.entry(row).or_default();
+                tally.blocks += 1;
+                if let Some(p) = pairs.get(&tb.id) {
+                    tally.fitted += 1;
+                    tally.correct += usize::from(p.correct);
+                    tally.strict += usize::from(p.strictly_correct);
+                    tally.type_ok += usize::from(p.type_correct);
+                    tally.translation_mm.push(p.translation_m * 1000.0);
+                    tally.rotation_deg.push(p.rotation_deg);
+                }
+            }
+        }
+        println!("{}: {} points, {} segments, fit in {wall:.2} s (wall, {} threads)", path.display(), cloud.len(), segments.len(), rayon::current_num_threads());
+    }
+    println!();
+    println!("candidates {}; PPF distance step {} × diameter, {} angle bins; blocks with ≥ {:.0} % of the surface covered by their points", b.types.join(","), b.distance_step, b.angle_bins, b.min_visible * 100.0);
+    println!();
+    println!("| sensor | blocks | fitted | correct (ADD-S < 0.1 H) | strictly correct | type accuracy | translation mm median | rotation ° median |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|");
+    let median = |v: &mut Vec<f64>| -> String {
+        if v.is_empty() {
+            return "-".into();
+        }
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        let m = if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) };
+        format!("{m:.1}")
+    };
+    for (name, t) in tallies.iter_mut() {
+        let pct = |k: usize, n: usize| if n > 0 { format!("{:.1} %", 100.0 * k as f64 / n as f64) } else { "-".into() };
+        let tm = median(&mut t.translation_mm);
+        let rd = median(&mut t.rotation_deg);
+        println!("| {name} | {} | {} | {} | {} | {} | {tm} | {rd} |", t.blocks, t.fitted, pct(t.correct, t.blocks), pct(t.strict, t.blocks), pct(t.type_ok, t.fitted), );
+    }
+    println!();
+    let ms = |d: std::time::Duration| d.as_secs_f64();
+    println!("stage totals (s, summed over threads): normals {:.2}, vote {:.2}, cluster {:.3}, ICP {:.2}, scores {:.2}; {:.1} M votes", ms(all_times.normals), ms(all_times.vote), ms(all_times.cluster), ms(all_times.icp), ms(all_times.score), all_times.votes as f64 / 1e6);
     Ok(())
 }

@@ -254,11 +254,18 @@ fn segments(scene: &Scene, labels: &[i32]) -> Vec<Segment> {
     let mut by_id: BTreeMap<i32, (Vec<Vec3>, [usize; 3])> = BTreeMap::new();
     let mut i = 0usize;
     for c in &scene.clouds {
-        let s = c.sensor.code() as usize;
-        for p in &c.points {
+        // A per-point `sensor` field (as `blockscan synth` writes for merged surveys)
+        // overrides the cloud's sensor.
+        let per_point = c.field("sensor").map(|f| &f.values);
+        for (k, p) in c.points.iter().enumerate() {
             if let Some(&id) = labels.get(i)
                 && id >= 0
             {
+                let s = per_point
+                    .and_then(|v| v.get_f64(k))
+                    .and_then(|code| Sensor::from_code(code as i32))
+                    .unwrap_or(c.sensor)
+                    .code() as usize;
                 let e = by_id.entry(id).or_default();
                 e.0.push(*p);
                 if let Some(n) = e.1.get_mut(s) {

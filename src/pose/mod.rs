@@ -124,6 +124,9 @@ pub struct FitParams {
     pub cluster_angle_deg: f64,
     /// Clusters refined by ICP per type.
     pub icp_candidates: usize,
+    /// A refined cluster with at least this share of the ICP points as inliers is taken
+    /// without refining the next clusters.
+    pub icp_accept: f32,
     /// Most points used by ICP (a deterministic subset).
     pub icp_points: usize,
     /// ICP iterations.
@@ -147,6 +150,7 @@ impl Default for FitParams {
             cluster_distance_rel: 0.1,
             cluster_angle_deg: 15.0,
             icp_candidates: 3,
+            icp_accept: 0.85,
             icp_points: 400,
             icp_iterations: 25,
             noise_m: 0.015,
@@ -376,6 +380,9 @@ fn fit_type(
         };
         if better {
             best = Some((r, c.votes));
+        }
+        if r.inliers as f32 >= params.icp_accept * icp_pts.len() as f32 {
+            break;
         }
     }
     times.icp += t.elapsed();

@@ -15,16 +15,21 @@ use glam::Vec3;
 use std::path::{Path, PathBuf};
 
 /// Magic and version of cache files.
-const CACHE_MAGIC: &[u8; 8] = b"BSPPF02\0";
+const CACHE_MAGIC: &[u8; 8] = b"BSPPF03\0";
+
+/// Sub-steps of the stored planar angle (alpha_bins ≤ 32, so 2·32·1024 fits u16).
+pub const PHI_SCALE: f32 = 1024.0;
+/// Most model points (the reference index is a u16).
+pub const MAX_MODEL_POINTS: usize = 65_535;
 
 /// One table entry: a model pair seen from its reference point.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PairEntry {
     /// Index of the reference model point.
-    pub reference: u32,
-    /// Planar angle φ of the pair in units of the angle step, shifted into
-    /// `[alpha_bins, 2·alpha_bins)` so that voting needs no floating-point modulo.
-    pub phi_bins: f32,
+    pub reference: u16,
+    /// Planar angle φ of the pair in units of 1/[`PHI_SCALE`] angle step, shifted into
+    /// `[alpha_bins, 2·alpha_bins)` steps so that voting needs only integer arithmetic.
+    pub phi_q: u16,
 }
 
 /// Everything PPF matching needs of one block type.
@@ -169,9 +174,7 @@ impl PoseModel {
             if offsets.len() == quantizer.key_count() + 1
                 && offsets.last().copied() == Some(entries.len() as u32)
                 && entries.iter().all(|e| {
-                    (e.reference as usize) < points.len()
-                        && e.phi_bins >= quantizer.alpha_bins as f32
-                        && e.phi_bins < 2.0 * quantizer.alpha_bins as f32
+                    (e.reference as usize) < points.len() && u32::from(e.phi_q) >= quantizer.alpha_bins * PHI_SCALE as u32
                 })
             {
                 return Self::assemble(block, params, quantizer, points, normals, offsets, entries);
@@ -201,7 +204,8 @@ fn model_points(block: &BlockType, params: &ModelParams) -> Result<(Vec<Vec3>, V
     let pts: Vec<Vec3> = block.samples.iter().map(|s| s.0).collect();
     let nrm: Vec<Vec3> = block.samples.iter().map(|s| s.1).collect();
     let cell = params.distance_step_rel * block.diameter as f32;
-    let kept = subsample(&pts, &nrm, cell, params.normal_angle_deg.to_radians());
+    let mut kept = subsample(&pts, &nrm, cell, params.normal_angle_deg.to_radians());
+    kept.truncate(MAX_MODEL_POINTS);
     Ok((kept.iter().map(|&i| pts[i]).collect(), kept.iter().map(|&i| nrm[i]).collect()))
 }
 
@@ -216,8 +220,8 @@ fn build_table(q: &Quantizer, points: &[Vec3], normals: &[Vec3]) -> (Vec<u32>, V
             let Some(f) = feature(p1, n1, p2, n2) else { continue };
             let Some(key) = q.key(f) else { continue };
             let phi = planar_angle(p1, r1, p2).rem_euclid(std::f32::consts::TAU) / q.angle_step;
-            let phi_bins = (phi + q.alpha_bins as f32).min(2.0 * q.alpha_bins as f32 - 1e-3);
-            keyed.push((key, PairEntry { reference: i as u32, phi_bins }));
+            let phi_q = ((phi + q.alpha_bins as f32) * PHI_SCALE).min(2.0 * q.alpha_bins as f32 * PHI_SCALE - 1.0) as u16;
+            keyed.push((key, PairEntry { reference: i as u16, phi_q }));
         }
     }
     keyed.sort_by_key(|e| e.0);
@@ -247,8 +251,8 @@ fn encode_cache(m: &PoseModel) -> Vec<u8> {
         push_u32(&mut out, o);
     }
     for e in &m.entries {
-        push_u32(&mut out, e.reference);
-        out.extend_from_slice(&e.phi_bins.to_le_bytes());
+        out.extend_from_slice(&e.reference.to_le_bytes());
+        out.extend_from_slice(&e.phi_q.to_le_bytes());
     }
     out
 }
@@ -283,7 +287,7 @@ fn decode_cache(bytes: &[u8]) -> Option<Decoded> {
     let no = r.u32()? as usize;
     let ne = r.u32()? as usize;
     // The sizes must match the file length exactly before anything is allocated.
-    if bytes.len() != 20 + np * 24 + no * 4 + ne * 8 {
+    if bytes.len() != 20 + np * 24 + no * 4 + ne * 4 {
         return None;
     }
     let mut points = Vec::with_capacity(np);
@@ -305,9 +309,8 @@ fn decode_cache(bytes: &[u8]) -> Option<Decoded> {
     }
     let mut entries = Vec::with_capacity(ne);
     for _ in 0..ne {
-        let reference = r.u32()?;
-        let phi_bins = r.f32()?;
-        entries.push(PairEntry { reference, phi_bins });
+        let v = r.u32()?;
+        entries.push(PairEntry { reference: (v & 0xFFFF) as u16, phi_q: (v >> 16) as u16 });
     }
     Some((points, normals, offsets, entries))
 }

@@ -10,7 +10,10 @@
 //! already seen from the same reference point casts no votes, since it would repeat the
 //! same ones.
 
-use super::model::PoseModel;
+use super::model::{PHI_SCALE, PoseModel};
+
+/// log2 of [`PHI_SCALE`].
+const PHI_SHIFT: u32 = 10;
 use super::ppf::{feature, planar_angle, to_x_frame};
 use glam::{DMat3, DVec3, Quat, Vec3};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
@@ -48,7 +51,7 @@ pub fn vote(
 ) -> (Vec<Hypothesis>, VoteStats) {
     let q = &model.quantizer;
     let nb = q.alpha_bins as usize;
-    let mut acc = vec![0u32; model.points.len() * nb];
+    let mut acc = vec![0u16; model.points.len() * nb];
     let mut seen = vec![0u32; q.key_count()];
     let mut touched: Vec<u32> = Vec::new();
     let mut keys = Vec::with_capacity(16);
@@ -72,9 +75,7 @@ pub fn vote(
             let phi_s = planar_angle(pr, rs, pj);
             let sbin = q.alpha_bin(phi_s);
             let bit = 1u32 << sbin;
-            // φ_s in bins within [0, nb); entries hold φ_m + nb in [nb, 2nb): the difference
-            // lies in (0, 2nb) and one conditional subtraction wraps it.
-            let phi_s_bins = phi_s.rem_euclid(std::f32::consts::TAU) / q.angle_step;
+            let phi_s_q = ((phi_s.rem_euclid(std::f32::consts::TAU) / q.angle_step * PHI_SCALE) as u32).min(nb as u32 * PHI_SCALE as u32 - 1);
             let flags = &mut seen[base as usize];
             if *flags & bit != 0 {
                 stats.duplicates += 1;
@@ -89,12 +90,13 @@ pub fn vote(
                 let entries = model.pairs(key);
                 stats.votes += entries.len() as u64;
                 for e in entries {
-                    let mut b = (e.phi_bins - phi_s_bins) as usize;
+                    // φ_m + nb steps − φ_s lies in (0, 2·nb) steps: one subtraction wraps it.
+                    let mut b = ((u32::from(e.phi_q) - phi_s_q) >> PHI_SHIFT) as usize;
                     if b >= nb {
                         b -= nb;
                     }
-                    if let Some(cell) = acc.get_mut(e.reference as usize * nb + b.min(nb - 1)) {
-                        *cell += 1;
+                    if let Some(cell) = acc.get_mut(e.reference as usize * nb + b) {
+                        *cell = cell.saturating_add(1);
                     }
                 }
             }
@@ -104,7 +106,7 @@ pub fn vote(
         }
         touched.clear();
         // The first maximum: deterministic.
-        let mut best = (0usize, 0u32);
+        let mut best = (0usize, 0u16);
         for (i, &v) in acc.iter().enumerate() {
             if v > best.1 {
                 best = (i, v);
@@ -119,7 +121,7 @@ pub fn vote(
         let rotation: Quat = rs.inverse() * Quat::from_rotation_x(-theta) * to_x_frame(nm);
         let rotation = DMat3::from_quat(rotation.as_dquat().normalize());
         let translation = pr.as_dvec3() - rotation * pm.as_dvec3();
-        out.push(Hypothesis { rotation, translation, votes: best.1 });
+        out.push(Hypothesis { rotation, translation, votes: u32::from(best.1) });
     }
     (out, stats)
 }
