@@ -2,10 +2,10 @@
 //! visibility simulation (surface facing the sensor, not occluded, Gaussian noise).
 
 use blockscan::catalog::{BlockType, Catalog};
-use blockscan::geom::rotation::rotation_about;
-use blockscan::pose::simulate::{Placed, SensorSim, simulate};
+use blockscan::geom::rotation::max_abs_diff;
+use blockscan::pose::simulate::{Placed, SensorSim, random_rotation, simulate};
 use blockscan::pose::{FitParams, ModelParams, PoseError, PoseModel, SegmentFit, fit_segment};
-use glam::{DMat3, DQuat, DVec3, Vec3};
+use glam::{DMat3, DVec3, Vec3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
@@ -55,21 +55,20 @@ fn model(name: &str) -> &'static PoseModel {
     models().iter().find(|m| m.type_name == name).unwrap()
 }
 
-/// A uniformly random rotation (Shoemake).
-fn random_rotation(rng: &mut ChaCha8Rng) -> DMat3 {
-    let (u1, u2, u3): (f64, f64, f64) = (rng.random(), rng.random(), rng.random());
-    let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
-    let t = std::f64::consts::TAU;
-    DMat3::from_quat(DQuat::from_xyzw(a * (t * u2).sin(), a * (t * u2).cos(), b * (t * u3).sin(), b * (t * u3).cos()).normalize())
-}
 
 const UAV: SensorSim = SensorSim { density_per_m2: 500.0, noise_m: 0.015, view: DVec3::Z };
 
 /// One block of `type_name` at a random pose, seen by `sensor`.
 fn posed(type_name: &str, seed: u64, sensor: &SensorSim) -> (&'static BlockType, DMat3, DVec3, Vec<Vec3>) {
-    let block = catalog().get(type_name).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let rotation = random_rotation(&mut rng);
+    posed_at(type_name, rotation, seed, sensor)
+}
+
+/// One block of `type_name` at `rotation` and a random position, seen by `sensor`.
+fn posed_at(type_name: &str, rotation: DMat3, seed: u64, sensor: &SensorSim) -> (&'static BlockType, DMat3, DVec3, Vec<Vec3>) {
+    let block = catalog().get(type_name).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5151);
     let position = DVec3::new(rng.random_range(-50.0..50.0), rng.random_range(-50.0..50.0), rng.random_range(-5.0..5.0));
     let (points, _) = simulate(&[Placed { block, rotation, position }], sensor, seed ^ 0xABCD).unwrap();
     (block, rotation, position, points)
@@ -80,7 +79,10 @@ fn fit(points: &[Vec3], types: &[&str], seed: u64) -> SegmentFit {
     fit_segment(points, None, &candidates, &fit_params(), seed).unwrap()
 }
 
+/// Errors over many random poses with timings; a tool for parameter sweeps
+/// (`PPF_STEP`, `PPF_BINS`, `PPF_REFS`, `PPF_SEEDS`), run with `--ignored --nocapture`.
 #[test]
+#[ignore]
 fn diagnostic_errors_over_random_poses() {
     for m in models() {
         println!("{}: {} model points, {} pairs, {} keys", m.type_name, m.points.len(), m.entries.len(), m.quantizer.key_count());
@@ -107,4 +109,175 @@ fn diagnostic_errors_over_random_poses() {
         }
     }
     println!("SUMMARY {n} fits: {wrong} wrong type, {far} not strictly correct, mean {:.1} mm {:.2}°, {:.1} M votes/fit, {:.0} ms/fit", sum_t / n as f64, sum_r / n as f64, votes as f64 / n as f64 / 1e6, ms / n as f64);
+}
+
+const MBES: SensorSim = SensorSim { density_per_m2: 300.0, noise_m: 0.02, view: DVec3::new(0.371_390_676, 0.0, 0.928_476_691) };
+
+#[test]
+fn recovers_pose_and_type_of_single_blocks() {
+    for (type_name, seed) in [("TP4", 1), ("TP8", 2), ("DL5", 3), ("TP4", 4)] {
+        let (block, r, x, points) = posed(type_name, seed, &UAV);
+        assert!(points.len() > 500, "{type_name}: {} points", points.len());
+        let f = fit(&points, &["TP4", "TP8", "DL5"], 7);
+        let w = f.winner();
+        assert_eq!(w.type_name, type_name, "seed {seed}");
+        let dt = (w.position - x).length();
+        let dr = block.symmetry.rotation_distance_deg(r, w.rotation);
+        assert!(dt < 0.015, "{type_name} seed {seed}: translation error {dt} m");
+        assert!(dr < 1.0, "{type_name} seed {seed}: rotation error {dr}°");
+        assert!(w.scores.fitness > 0.9 && w.scores.rmse < 0.03, "{:?}", w.scores);
+        assert_eq!(f.fits.len(), 3, "every type keeps its score");
+        assert!(f.fits.iter().all(|t| t.type_name == type_name || t.scores.score < w.scores.score));
+    }
+}
+
+#[test]
+fn recovers_pose_under_mbes_like_view_and_noise() {
+    let (block, r, x, points) = posed("TP8", 21, &MBES);
+    let f = fit(&points, &["TP4", "TP8"], 1);
+    let w = f.winner();
+    assert_eq!(w.type_name, "TP8");
+    assert!((w.position - x).length() < 0.025);
+    assert!(block.symmetry.rotation_distance_deg(r, w.rotation) < 1.5);
+}
+
+#[test]
+fn same_seed_same_result() {
+    let (_, _, _, points) = posed("DL5", 5, &UAV);
+    let a = fit(&points, &["TP4", "DL5"], 99);
+    let b = fit(&points, &["TP4", "DL5"], 99);
+    assert_eq!(a.fits, b.fits);
+    assert_eq!(a.best, b.best);
+}
+
+#[test]
+fn canonical_pose_is_stable_under_symmetry_of_the_truth() {
+    let block = catalog().get("TP4").unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(42);
+    let r = random_rotation(&mut rng);
+    let canonical = block.symmetry.canonical(r);
+    // The same block described by two symmetric equivalents of its rotation.
+    for (k, &g) in block.symmetry.rotations.iter().enumerate().step_by(5) {
+        let (_, _, _, points) = posed_at("TP4", r * g, 8, &UAV);
+        let w = fit(&points, &["TP4"], 3).winner().clone();
+        let diff = max_abs_diff(w.rotation, canonical);
+        assert!(diff < 0.03, "element {k}: fitted rotation differs from the canonical one by {diff}");
+    }
+}
+
+#[test]
+fn bad_input_is_an_error_not_a_panic() {
+    let candidates = [model("TP4")];
+    let p = FitParams::default();
+    assert!(matches!(fit_segment(&[], None, &candidates, &p, 0), Err(PoseError::TooFewPoints { points: 0, .. })));
+    let few: Vec<Vec3> = (0..10).map(|i| Vec3::new(i as f32 * 0.1, 0.0, 0.0)).collect();
+    assert!(matches!(fit_segment(&few, None, &candidates, &p, 0), Err(PoseError::TooFewPoints { points: 10, .. })));
+    let nan = vec![Vec3::NAN; 100];
+    assert!(matches!(fit_segment(&nan, None, &candidates, &p, 0), Err(PoseError::TooFewPoints { points: 0, .. })));
+    let (_, _, _, points) = posed("TP4", 1, &UAV);
+    assert!(matches!(fit_segment(&points, None, &[], &p, 0), Err(PoseError::NoCandidates)));
+    let normals = vec![Vec3::Z; 3];
+    assert!(matches!(fit_segment(&points, Some(&normals), &candidates, &p, 0), Err(PoseError::NormalsMismatch { .. })));
+    // Degenerate geometry: all points on a line, or all in one spot: no panic.
+    let line: Vec<Vec3> = (0..200).map(|i| Vec3::new(i as f32 * 0.01, 0.0, 0.0)).collect();
+    let _ = fit_segment(&line, None, &candidates, &p, 0);
+    let spot = vec![Vec3::new(1.0, 2.0, 3.0); 200];
+    let _ = fit_segment(&spot, None, &candidates, &p, 0);
+    let bad = FitParams { noise_m: f32::NAN, ..FitParams::default() };
+    assert!(matches!(fit_segment(&points, None, &candidates, &bad, 0), Err(PoseError::InvalidParams { .. })));
+}
+
+#[test]
+fn model_cache_round_trips_and_survives_corruption() {
+    let dir = tempfile::tempdir().unwrap();
+    let block = catalog().get("DL5").unwrap();
+    let params = ModelParams::default();
+    let built = PoseModel::load_or_build(dir.path(), block, &params).unwrap();
+    let path = PoseModel::cache_path(dir.path(), block, &params);
+    assert!(path.is_file());
+    let loaded = PoseModel::load_or_build(dir.path(), block, &params).unwrap();
+    assert_eq!(built.points, loaded.points);
+    assert_eq!(built.offsets, loaded.offsets);
+    assert_eq!(built.entries, loaded.entries);
+    // Other parameters, other file.
+    let coarse = ModelParams { distance_step_rel: 0.08, ..params };
+    assert_ne!(PoseModel::cache_path(dir.path(), block, &coarse), path);
+    // A truncated or garbled cache is rebuilt.
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+    let rebuilt = PoseModel::load_or_build(dir.path(), block, &params).unwrap();
+    assert_eq!(rebuilt.entries, built.entries);
+    std::fs::write(&path, b"not a model").unwrap();
+    assert_eq!(PoseModel::load_or_build(dir.path(), block, &params).unwrap().entries, built.entries);
+}
+
+#[test]
+fn fit_cli_writes_a_plan_with_scores() {
+    use blockscan::cloud::{Cloud, Field, FieldValues, Sensor, write_ply};
+    use blockscan::plan::read_plan;
+    let dir = tempfile::tempdir().unwrap();
+    let tp4 = catalog().get("TP4").unwrap();
+    let dl5 = catalog().get("DL5").unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let placed = [
+        Placed { block: tp4, rotation: random_rotation(&mut rng), position: DVec3::new(0.0, 0.0, 0.0) },
+        Placed { block: dl5, rotation: random_rotation(&mut rng), position: DVec3::new(4.0, 0.0, 0.2) },
+    ];
+    let (points, labels) = simulate(&placed, &UAV, 5).unwrap();
+    // Survey coordinates: a far origin.
+    let origin = DVec3::new(50_000.0, -20_000.0, 10.0);
+    let mut cloud = Cloud::new(Sensor::Uav);
+    cloud.points = points;
+    cloud.recompute_bounds(origin);
+    cloud.fields.push(Field { name: "instance".into(), values: FieldValues::Int(labels.iter().map(|&l| l + 10).collect()) });
+    let scene = dir.path().join("scene_uav.ply");
+    write_ply(&scene, origin, &cloud).unwrap();
+    let out = dir.path().join("plan.json");
+    let catalog_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/blocks/catalog.toml");
+    let cache = dir.path().join("cache");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_blockscan"))
+        .args(["fit", scene.to_str().unwrap(), "--types", "TP4,DL5", "--out", out.to_str().unwrap()])
+        .arg("--catalog")
+        .arg(&catalog_path)
+        .arg("--cache")
+        .arg(&cache)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let plan = read_plan(&out).unwrap();
+    assert_eq!(plan.blocks.len(), 2);
+    for (b, p) in plan.blocks.iter().zip(&placed) {
+        assert_eq!(b.type_name, p.block.name);
+        assert!(b.id == 10 || b.id == 11);
+        assert!((b.position_vec() - (origin + p.position)).length() < 0.015, "{:?}", b.position);
+        assert!(p.block.symmetry.rotation_distance_deg(b.rotation_matrix(), p.rotation) < 1.0);
+        assert!(b.fitness > 0.9 && b.rmse > 0.0 && b.points > 100);
+        assert_eq!(b.scores.len(), 2);
+    }
+    // The model cache was written, and a second run gives the same plan.
+    assert!(std::fs::read_dir(&cache).unwrap().count() >= 2);
+    let out2 = dir.path().join("plan2.json");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_blockscan"))
+        .args(["fit", scene.to_str().unwrap(), "--types", "TP4,DL5", "--out", out2.to_str().unwrap()])
+        .arg("--catalog")
+        .arg(&catalog_path)
+        .arg("--cache")
+        .arg(&cache)
+        .output()
+        .unwrap();
+    assert!(run.status.success());
+    assert_eq!(read_plan(&out2).unwrap(), plan);
+    // Missing labels: a clear error.
+    let bare = dir.path().join("bare.ply");
+    let mut c2 = cloud.clone();
+    c2.fields.clear();
+    write_ply(&bare, origin, &c2).unwrap();
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_blockscan"))
+        .args(["fit", bare.to_str().unwrap(), "--out", dir.path().join("p3.json").to_str().unwrap()])
+        .arg("--catalog")
+        .arg(&catalog_path)
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    assert!(String::from_utf8_lossy(&run.stderr).contains("instance"));
 }
