@@ -113,6 +113,9 @@ pub struct FitBench {
     /// Share of a block's surface that must be covered by its points for the accuracy table.
     #[arg(long, default_value_t = 0.3)]
     pub min_visible: f64,
+    /// List the blocks that are not strictly correct (scene runs).
+    #[arg(long)]
+    pub verbose: bool,
     /// Write the region's cloud (PLY with `instance` and `type` fields) and truth plan here.
     #[arg(long)]
     pub write: Option<PathBuf>,
@@ -378,6 +381,15 @@ fn bench_fit_scenes(b: &FitBench) -> Result<()> {
                 Sensor::Other => "other, all blocks",
             };
             let rows: &[&'static str] = if coverage >= b.min_visible { &[seg.sensor.name(), all] } else { &[all] };
+            if b.verbose && pairs.get(&tb.id).is_none_or(|p| !p.strictly_correct) {
+                match pairs.get(&tb.id) {
+                    Some(p) => println!(
+                        "  block {} {} ({} pts, coverage {:.0} %): fitted {} translation {:.0} mm rotation {:.1}° correct {}",
+                        tb.id, tb.type_name, seg.points.len(), coverage * 100.0, p.predicted_type, p.translation_m * 1000.0, p.rotation_deg, p.correct
+                    ),
+                    None => println!("  block {} {} ({} pts, coverage {:.0} %): not fitted", tb.id, tb.type_name, seg.points.len(), coverage * 100.0),
+                }
+            }
             for &row in rows {
                 let tally = tallies.entry(row).or_default();
                 tally.blocks += 1;

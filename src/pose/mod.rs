@@ -96,7 +96,7 @@ pub struct ModelParams {
 
 impl Default for ModelParams {
     fn default() -> Self {
-        ModelParams { distance_step_rel: 0.05, angle_bins: 30, normal_angle_deg: 45.0 }
+        ModelParams { distance_step_rel: 0.065, angle_bins: 30, normal_angle_deg: 45.0 }
     }
 }
 

@@ -198,7 +198,7 @@ fn model_quantizer(block: &BlockType, params: &ModelParams) -> Quantizer {
 }
 
 fn model_points(block: &BlockType, params: &ModelParams) -> Result<(Vec<Vec3>, Vec<Vec3>), PoseError> {
-    if block.samples.is_empty() || !(block.diameter > 0.0) {
+    if block.samples.is_empty() || block.diameter.is_nan() || block.diameter <= 0.0 {
         return Err(PoseError::NoSurface { type_name: block.name.clone() });
     }
     let pts: Vec<Vec3> = block.samples.iter().map(|s| s.0).collect();
