@@ -215,11 +215,16 @@ fn bench_fit(b: &FitBench) -> Result<()> {
     }
     let options = FitOptions { seed: b.seed, noise: Some(noise as f32), min_points: 30, model: model_params, references: b.references };
     let mut best_wall = f64::INFINITY;
+    let mut best_cpu = f64::INFINITY;
     let mut result = None;
     for _ in 0..b.repeat.max(1) {
+        let cpu0 = process_cpu_seconds();
         let t = Instant::now();
         let r = fit_all(&segments, &candidates, &options, false);
         best_wall = best_wall.min(t.elapsed().as_secs_f64());
+        if let (Some(a), Some(z)) = (cpu0, process_cpu_seconds()) {
+            best_cpu = best_cpu.min(z - a);
+        }
         result = Some(r);
     }
     let Some((fits, times)) = result else { bail!("no run") };
@@ -246,6 +251,14 @@ fn bench_fit(b: &FitBench) -> Result<()> {
         println!("| {name} | {:.3} | {:.2} |", d.as_secs_f64(), ms(d) / n);
     }
     println!("| **fit wall time** (best of {}) | **{best_wall:.3}** | {:.2} |", b.repeat.max(1), best_wall * 1000.0 / n);
+    if best_cpu.is_finite() {
+        println!(
+            "| fit CPU time (process user+sys; / {} threads = {:.3} s if not contended) | {best_cpu:.3} | {:.2} |",
+            rayon::current_num_threads(),
+            best_cpu / rayon::current_num_threads() as f64,
+            best_cpu * 1000.0 / n
+        );
+    }
     println!();
     println!("PPF: distance step {} × diameter, {} angle bins, {} references per segment and type", b.distance_step, b.angle_bins, b.references.unwrap_or(crate::pose::FitParams::default().max_references));
     println!("votes cast: {:.1} M ({:.2} M per segment); scene pairs {} (duplicates skipped {})", times.votes as f64 / 1e6, times.votes as f64 / 1e6 / n, times.pairs, times.duplicate_pairs);
@@ -429,4 +442,17 @@ fn bench_fit_scenes(b: &FitBench) -> Result<()> {
     let ms = |d: std::time::Duration| d.as_secs_f64();
     println!("stage totals (s, summed over threads): normals {:.2}, vote {:.2}, cluster {:.3}, ICP {:.2}, scores {:.2}; {:.1} M votes", ms(all_times.normals), ms(all_times.vote), ms(all_times.cluster), ms(all_times.icp), ms(all_times.score), all_times.votes as f64 / 1e6);
     Ok(())
+}
+
+/// CPU time (user + system) of this process so far, from /proc (Linux); `None` elsewhere.
+fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which may contain spaces) start after the last ')'.
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    // utime and stime are fields 14 and 15 of the line, i.e. 12 and 13 after the name.
+    let utime: f64 = fields.get(11)?.parse().ok()?;
+    let stime: f64 = fields.get(12)?.parse().ok()?;
+    // Clock ticks are 100 per second on Linux.
+    Some((utime + stime) / 100.0)
 }

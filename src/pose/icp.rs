@@ -3,7 +3,8 @@
 //!
 //! Each iteration carries the points into the block frame (`x = Rᵀ(p − t)`), finds each
 //! one's closest surface point `c` and the triangle normal `n` there, keeps pairs closer
-//! than the trimming distance (which shrinks from `trim_start` to `trim_end`), weighs
+//! than the trimming distance (which shrinks from `trim_start` to `trim_end`; the coarse
+//! steps use a prefix of the points), weighs
 //! them with Huber weights and solves the linearised 6×6 system for a small motion of the
 //! block frame. Stops when the update is below 1e-6 m / 1e-6 rad.
 
@@ -22,6 +23,9 @@ pub struct IcpParams {
     pub trim_end: f32,
     /// Huber threshold (m).
     pub huber: f32,
+    /// While the trimming distance exceeds twice `trim_end`, only this many of the points
+    /// (a prefix: pass them in random order) are used — coarse steps need few.
+    pub coarse_points: usize,
 }
 
 /// A refined pose.
@@ -55,7 +59,8 @@ pub fn refine(surface: &MeshSurface, points: &[Vec3], rotation: DMat3, translati
         let mut a = Matrix6::<f64>::zeros();
         let mut b = Vector6::<f64>::zeros();
         let mut count = 0usize;
-        for p in points {
+        let active = if trim > 2.0 * params.trim_end { &points[..params.coarse_points.clamp(6, points.len().max(6)).min(points.len())] } else { points };
+        for p in active {
             let x = rt * (p.as_dvec3() - t);
             let xf = x.as_vec3();
             let Some((c, n)) = surface.closest(xf, trim) else { continue };
@@ -86,7 +91,8 @@ pub fn refine(surface: &MeshSurface, points: &[Vec3], rotation: DMat3, translati
         r = crate::geom::rotation::orthonormalize(r * dr.transpose());
         t -= r * dt;
         trim = (trim * decay).max(params.trim_end);
-        if omega.length() < 1e-6 && dt.length() < 1e-6 {
+        let fine = active.len() == points.len();
+        if fine && omega.length() < 1e-6 && dt.length() < 1e-6 {
             break;
         }
     }

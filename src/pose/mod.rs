@@ -370,6 +370,7 @@ fn fit_type(
         trim_start: 0.1 * model.diameter,
         trim_end: 1.5 * tau,
         huber: tau,
+        coarse_points: params.icp_points / 3,
     };
     let mut best: Option<(icp::IcpResult, u32)> = None;
     for c in clusters.iter().take(params.icp_candidates.max(1)) {
