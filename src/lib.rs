@@ -11,6 +11,7 @@ pub mod eval;
 pub mod fs;
 pub mod geom;
 pub mod plan;
+pub mod pose;
 pub mod preview;
 pub mod segment;
 pub mod synth;

@@ -31,6 +31,8 @@ enum Command {
     Render(cli::render::RenderArgs),
     /// Compare a plan with a truth plan: segmentation, pose, detection, type metrics.
     Eval(cli::eval::EvalArgs),
+    /// Fit the pose and type of every segment of labelled clouds (PPF + ICP).
+    Fit(cli::fit::FitArgs),
     /// Benchmarks that print a table.
     Bench(cli::bench::BenchArgs),
 }
@@ -48,6 +50,7 @@ fn main() -> std::process::ExitCode {
         #[cfg(feature = "learn")]
         Command::Segment(a) => cli::segment::run(a),
         Command::Eval(a) => cli::eval::run(a),
+        Command::Fit(a) => cli::fit::run(a),
         Command::Bench(a) => cli::bench::run(a),
     };
     match result {

@@ -6,6 +6,7 @@ pub mod bench_synth;
 pub mod blocks;
 pub mod convert;
 pub mod eval;
+pub mod fit;
 pub mod info;
 pub mod render;
 pub mod synth;
