@@ -10,6 +10,7 @@ pub mod cloud;
 pub mod eval;
 pub mod fs;
 pub mod geom;
+pub mod pipeline;
 pub mod plan;
 pub mod pose;
 pub mod preview;

@@ -19,6 +19,8 @@ enum Command {
     Convert(cli::convert::ConvertArgs),
     /// Block catalog: generate the parametric catalog, describe a catalog.
     Blocks(cli::blocks::BlocksArgs),
+    /// The whole job: segmentation, pose and type of every block, as a plan.
+    Detect(cli::detect::DetectArgs),
     /// Synthetic breakwater scenes: physics stacking, UAV/MBES simulation, truth plans.
     Synth(cli::synth::SynthArgs),
     /// Train the segmentation network on synthetic scenes.
@@ -43,6 +45,7 @@ fn main() -> std::process::ExitCode {
         Command::Info(a) => cli::info::run(a),
         Command::Convert(a) => cli::convert::run(a),
         Command::Blocks(a) => cli::blocks::run(a),
+        Command::Detect(a) => cli::detect::run(a),
         Command::Synth(a) => cli::synth::run(a),
         Command::Render(a) => cli::render::run(a),
         #[cfg(feature = "learn")]

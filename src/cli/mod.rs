@@ -5,6 +5,7 @@ pub mod bench;
 pub mod bench_synth;
 pub mod blocks;
 pub mod convert;
+pub mod detect;
 pub mod eval;
 pub mod fit;
 pub mod info;

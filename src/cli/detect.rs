@@ -1,0 +1,116 @@
+//! `blockscan detect FILES... --out plan.json`: the whole job — segmentation, pose and
+//! type per block — with a progress bar per stage and a closing table.
+
+use super::fit::default_cache_dir;
+use super::{parse_inputs, sensor_arg};
+use crate::catalog::Catalog;
+use crate::cloud::{Cloud, Field, FieldValues, Scene, Sensor, write_ply};
+use crate::pipeline::{DetectOptions, Segmentation, Stage, detect};
+use crate::plan::write_plan;
+use crate::segment::classical::RegionGrowing;
+use anyhow::Result;
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+/// Arguments of `blockscan detect`.
+#[derive(clap::Args, Debug)]
+pub struct DetectArgs {
+    /// Survey clouds (PLY, LAS/LAZ, XYZ); `uav:PATH` / `mbes:PATH` set a file's sensor.
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
+    /// Sensor of every file (else from the prefix, the `sensor` field or the file name).
+    #[arg(long, value_parser = sensor_arg)]
+    pub sensor: Option<Sensor>,
+    /// Block catalog.
+    #[arg(long, default_value = "assets/blocks/catalog.toml")]
+    pub catalog: PathBuf,
+    /// Candidate types, comma-separated (default: every type of the catalog).
+    #[arg(long, value_delimiter = ',')]
+    pub types: Option<Vec<String>>,
+    /// The plan to write (JSON; `.csv` writes the CSV form).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also write the labelled cloud: input points with `instance` = plan block id (−1 none).
+    #[arg(long)]
+    pub labels: Option<PathBuf>,
+    /// Segmentation model folder.
+    #[arg(long, default_value = "assets/models/segment")]
+    pub model: PathBuf,
+    /// Use the classical baseline (region growing on normals) instead of the network.
+    #[arg(long)]
+    pub classical: bool,
+    /// PPF model cache folder (default: the user cache).
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
+    /// Seed of every random choice.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+/// Runs `blockscan detect`.
+pub fn run(args: DetectArgs) -> Result<()> {
+    let started = Instant::now();
+    let inputs = parse_inputs(&args.files, args.sensor);
+    let (scene, _) = Scene::read(&inputs)?;
+    let read_s = started.elapsed().as_secs_f64();
+    let catalog = Catalog::load(&args.catalog)?;
+    let options = DetectOptions {
+        segmentation: if args.classical { Segmentation::Classical(RegionGrowing::default()) } else { Segmentation::Network(args.model.clone()) },
+        types: args.types.clone(),
+        model_cache: args.cache.clone().unwrap_or_else(default_cache_dir),
+        seed: args.seed,
+        min_points: 50,
+    };
+    let bars = MultiProgress::new();
+    let style = ProgressStyle::with_template("{prefix:>8} {bar:40} {percent:>3}%  {elapsed}").unwrap_or_else(|_| ProgressStyle::default_bar());
+    let seg_bar = bars.add(ProgressBar::new(1000).with_style(style.clone()).with_prefix("segment"));
+    let pose_bar = bars.add(ProgressBar::new(1000).with_style(style).with_prefix("pose"));
+    let progress = |stage: Stage, f: f32| {
+        let bar = if stage == Stage::Segment { &seg_bar } else { &pose_bar };
+        bar.set_position((f.clamp(0.0, 1.0) * 1000.0) as u64);
+    };
+    let cancel = AtomicBool::new(false);
+    let found = detect(&scene, &catalog, &args.catalog.display().to_string(), &options, &progress, &cancel)?;
+    seg_bar.finish_and_clear();
+    pose_bar.finish_and_clear();
+    let csv = args.out.extension().is_some_and(|e| e.eq_ignore_ascii_case("csv"));
+    if csv { crate::plan::write_plan_csv(&args.out, &found.plan)? } else { write_plan(&args.out, &found.plan)? }
+    if let Some(path) = &args.labels {
+        let mut cloud = Cloud::new(Sensor::Other);
+        for c in &scene.clouds {
+            cloud.points.extend_from_slice(&c.points);
+        }
+        cloud.fields.push(Field { name: "instance".into(), values: FieldValues::Int(found.labels.clone()) });
+        write_ply(path, scene.origin, &cloud)?;
+    }
+    // Closing table: blocks per type with their median fitness, and time per stage.
+    let mut by_type: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
+    for b in &found.plan.blocks {
+        by_type.entry(b.type_name.as_str()).or_default().push(b.fitness);
+    }
+    println!("| type | blocks | median fitness |");
+    println!("|---|---:|---:|");
+    for (t, mut f) in by_type {
+        f.sort_by(f64::total_cmp);
+        println!("| {t} | {} | {:.3} |", f.len(), f[f.len() / 2]);
+    }
+    println!(
+        "\n{} points → {} segments → {} blocks ({} skipped) → {}",
+        scene.len(),
+        found.segments,
+        found.plan.blocks.len(),
+        found.skipped.len(),
+        args.out.display()
+    );
+    println!(
+        "time: read {read_s:.2} s, segment {:.2} s, PPF models {:.2} s, pose + type {:.2} s, total {:.2} s",
+        found.times.segment.as_secs_f64(),
+        found.times.models.as_secs_f64(),
+        found.times.pose.as_secs_f64(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}

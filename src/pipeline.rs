@@ -1,0 +1,195 @@
+//! The whole job, one function for the CLI (`blockscan detect`) and the app: survey points
+//! → instance segmentation (the trained network, or the classical baseline) → per segment,
+//! pose and type by PPF + ICP → a plan and per-point labels. Stages report progress and
+//! stop at the next check when `cancel` is set.
+
+use crate::catalog::Catalog;
+use crate::cli::fit::{FitOptions, Segment, block_of, fit_all, load_models};
+use crate::cloud::{Scene, Sensor};
+use crate::plan::Plan;
+use crate::pose::ModelParams;
+use crate::segment::classical::{RegionGrowing, region_growing};
+use anyhow::{Result, bail};
+use glam::Vec3;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// How segments are found.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Segmentation {
+    /// The trained network in this model folder.
+    Network(PathBuf),
+    /// Region growing on normals (the classical baseline).
+    Classical(RegionGrowing),
+}
+
+/// Fits with a smaller share of their segment's points on the model are rejected.
+pub const MIN_FITNESS: f64 = 0.2;
+
+/// Options of [`detect`].
+#[derive(Clone, Debug)]
+pub struct DetectOptions {
+    /// Segmentation method.
+    pub segmentation: Segmentation,
+    /// Candidate types (all catalog types when `None`).
+    pub types: Option<Vec<String>>,
+    /// Where PPF models are cached.
+    pub model_cache: PathBuf,
+    /// Seed of every random choice.
+    pub seed: u64,
+    /// Segments with fewer points are not fitted.
+    pub min_points: usize,
+}
+
+/// The pipeline's stages, for progress reports.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    /// Finding the blocks' points.
+    Segment,
+    /// Fitting pose and type per segment.
+    Pose,
+}
+
+/// Time per stage.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DetectTimes {
+    /// Segmentation.
+    pub segment: Duration,
+    /// Building or loading the PPF models.
+    pub models: Duration,
+    /// Pose and type.
+    pub pose: Duration,
+}
+
+/// What [`detect`] found.
+pub struct Detection {
+    /// The plan (block ids = segment ids).
+    pub plan: Plan,
+    /// Plan block id of every input point (clouds in order), −1 none.
+    pub labels: Vec<i32>,
+    /// Segments found.
+    pub segments: usize,
+    /// Segments that gave no block, and why.
+    pub skipped: Vec<String>,
+    /// Time per stage.
+    pub times: DetectTimes,
+}
+
+/// Runs segmentation and pose on a scene. `progress(stage, share)` is called as work
+/// goes; `cancel` makes it return an error at the next stage boundary or tile.
+pub fn detect(
+    scene: &Scene,
+    catalog: &Catalog,
+    catalog_ref: &str,
+    options: &DetectOptions,
+    progress: &(dyn Fn(Stage, f32) + Sync),
+    cancel: &AtomicBool,
+) -> Result<Detection> {
+    let mut points = Vec::with_capacity(scene.len());
+    let mut sensor = Vec::with_capacity(scene.len());
+    for c in &scene.clouds {
+        let per_point = c.field("sensor");
+        for (i, p) in c.points.iter().enumerate() {
+            points.push(*p);
+            sensor.push(per_point.and_then(|f| f.values.get_f64(i)).map(|v| v as i32).unwrap_or(c.sensor.code()));
+        }
+    }
+    if points.is_empty() {
+        bail!("the scene has no points");
+    }
+    let t = Instant::now();
+    progress(Stage::Segment, 0.0);
+    let mut labels = match &options.segmentation {
+        Segmentation::Network(dir) => {
+            #[cfg(feature = "learn")]
+            {
+                let segmenter = crate::segment::infer::Segmenter::load(dir)?;
+                segmenter.segment(&points, &sensor, options.seed, &|f| progress(Stage::Segment, f), cancel)?.labels
+            }
+            #[cfg(not(feature = "learn"))]
+            {
+                bail!("{}: this build has no network segmentation (feature `learn`); use the classical baseline", dir.display())
+            }
+        }
+        Segmentation::Classical(params) => {
+            let normals = crate::pose::normals::estimate_normals(&points, 16)?;
+            region_growing(&points, &normals, params)
+        }
+    };
+    progress(Stage::Segment, 1.0);
+    let segment_time = t.elapsed();
+    if cancel.load(Ordering::Relaxed) {
+        bail!("cancelled");
+    }
+
+    // Segments by id, each with its majority sensor.
+    let mut by_id: BTreeMap<i32, (Vec<Vec3>, [usize; 3])> = BTreeMap::new();
+    for (i, &l) in labels.iter().enumerate() {
+        if l >= 0 {
+            let e = by_id.entry(l).or_default();
+            e.0.push(points[i]);
+            e.1[(sensor[i].clamp(0, 2)) as usize] += 1;
+        }
+    }
+    let segments: Vec<Segment> = by_id
+        .into_iter()
+        .map(|(id, (pts, counts))| {
+            let s = if counts[1] > counts[0] && counts[1] >= counts[2] { Sensor::Mbes } else if counts[0] >= counts[2] { Sensor::Uav } else { Sensor::Other };
+            Segment { id, points: pts, sensor: s }
+        })
+        .collect();
+
+    let t = Instant::now();
+    let model_params = ModelParams::default();
+    let models = load_models(catalog, options.types.as_deref(), &model_params, &options.model_cache)?;
+    let models_time = t.elapsed();
+    let candidates: Vec<&crate::pose::PoseModel> = models.iter().collect();
+    let t = Instant::now();
+    progress(Stage::Pose, 0.0);
+    let fit_options = FitOptions { seed: options.seed, noise: None, min_points: options.min_points, model: model_params, references: None };
+    let (fits, _) = fit_all(&segments, &candidates, &fit_options, false);
+    progress(Stage::Pose, 1.0);
+    let pose_time = t.elapsed();
+
+    let mut plan = Plan::new(scene.origin, catalog_ref);
+    let mut skipped = Vec::new();
+    let mut fitted = std::collections::HashSet::new();
+    for (seg, fit) in segments.iter().zip(fits) {
+        match fit {
+            Ok(f) => {
+                // A fit whose model lies away from its points (ICP run off) is no block.
+                let centroid = seg.points.iter().fold(glam::DVec3::ZERO, |a, p| a + p.as_dvec3()) / seg.points.len().max(1) as f64;
+                let w = f.winner();
+                let reach = catalog.get(&w.type_name).map(|t| t.diameter).unwrap_or(0.0);
+                if w.scores.fitness < MIN_FITNESS || w.position.distance(centroid) > reach {
+                    skipped.push(format!(
+                        "segment {} ({} points): best fit {} has fitness {:.2} at {:.2} m from the points",
+                        seg.id,
+                        seg.points.len(),
+                        w.type_name,
+                        w.scores.fitness,
+                        w.position.distance(centroid)
+                    ));
+                    continue;
+                }
+                plan.blocks.push(block_of(seg.id, &f, scene.origin));
+                fitted.insert(seg.id);
+            }
+            Err(e) => skipped.push(format!("segment {} ({} points): {e}", seg.id, seg.points.len())),
+        }
+    }
+    for l in labels.iter_mut() {
+        if *l >= 0 && !fitted.contains(l) {
+            *l = -1;
+        }
+    }
+    Ok(Detection {
+        plan,
+        labels,
+        segments: segments.len(),
+        skipped,
+        times: DetectTimes { segment: segment_time, models: models_time, pose: pose_time },
+    })
+}
