@@ -4,6 +4,8 @@
 //! survey files → [`cloud`] (Scene with an f64 origin) → segmentation → pose → type → [`plan`].
 //! Block types come from the [`catalog`]; shared math lives in [`geom`].
 
+#[cfg(feature = "gui")]
+pub mod app;
 pub mod catalog;
 pub mod cli;
 pub mod cloud;

@@ -7,8 +7,9 @@ use clap::{Parser, Subcommand};
 #[derive(Parser, Debug)]
 #[command(name = "blockscan", version, about)]
 struct Cli {
+    /// Without a subcommand, the app opens on the bundled sample.
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -23,16 +24,28 @@ enum Command {
     Eval(cli::eval::EvalArgs),
     /// Benchmarks that print a table.
     Bench(cli::bench::BenchArgs),
+    /// The desktop app (default), or its headless mode (`--headless`) for tests and screenshots.
+    #[cfg(feature = "gui")]
+    Gui(cli::gui::GuiArgs),
 }
 
 fn main() -> std::process::ExitCode {
     let args = Cli::parse();
     let result = match args.command {
-        Command::Info(a) => cli::info::run(a),
-        Command::Convert(a) => cli::convert::run(a),
-        Command::Blocks(a) => cli::blocks::run(a),
-        Command::Eval(a) => cli::eval::run(a),
-        Command::Bench(a) => cli::bench::run(a),
+        Some(Command::Info(a)) => cli::info::run(a),
+        Some(Command::Convert(a)) => cli::convert::run(a),
+        Some(Command::Blocks(a)) => cli::blocks::run(a),
+        Some(Command::Eval(a)) => cli::eval::run(a),
+        Some(Command::Bench(a)) => cli::bench::run(a),
+        #[cfg(feature = "gui")]
+        Some(Command::Gui(a)) => cli::gui::run(a),
+        #[cfg(feature = "gui")]
+        None => cli::gui::run(cli::gui::GuiArgs::default()),
+        #[cfg(not(feature = "gui"))]
+        None => {
+            use clap::CommandFactory;
+            Cli::command().print_help().map_err(anyhow::Error::from)
+        }
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -5,6 +5,8 @@ pub mod bench;
 pub mod blocks;
 pub mod convert;
 pub mod eval;
+#[cfg(feature = "gui")]
+pub mod gui;
 pub mod info;
 
 use crate::cloud::{Input, Sensor};

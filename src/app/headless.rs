@@ -1,0 +1,350 @@
+//! The headless mode: the real [`App::ui`] driven offscreen by egui_kittest with its wgpu
+//! renderer (software Vulkan — Mesa's lavapipe — where there is no GPU; no display needed).
+//!
+//! It opens the given files, waits for the background jobs, applies scripted actions (the
+//! same [`Command`]s the widgets queue, or clicks on widgets by their label), and writes
+//! screenshots, the exported plan and a JSON report of the session.
+
+use super::export::ExportKind;
+use super::state::Level;
+use super::viewport::camera::Preset;
+use super::viewport::colors::{BlockColor, PointColor};
+use super::{App, Command, OpenOptions};
+use crate::plan::Status;
+use anyhow::{Context, Result, anyhow, bail};
+use egui_kittest::kittest::Queryable;
+use egui_kittest::Harness;
+use glam::DVec3;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// One scripted action (`{"action": "select", "id": 3}` and so on; see the README).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(tag = "action", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Action {
+    /// Select a block (`id` null: nothing).
+    Select {
+        /// Block id.
+        id: Option<u32>,
+    },
+    /// Change the selected (or given) block's type.
+    SetType {
+        /// New type.
+        #[serde(rename = "type")]
+        type_name: String,
+        /// Block id; default the selection.
+        id: Option<u32>,
+    },
+    /// Move by a vector (survey frame, m).
+    Move {
+        /// The vector.
+        by: [f64; 3],
+        /// Block id; default the selection.
+        id: Option<u32>,
+    },
+    /// Rotate about a world axis ("x", "y", "z") by degrees.
+    Rotate {
+        /// Axis name.
+        axis: String,
+        /// Degrees.
+        deg: f64,
+        /// Block id; default the selection.
+        id: Option<u32>,
+    },
+    /// Delete a block.
+    Delete {
+        /// Block id; default the selection.
+        id: Option<u32>,
+    },
+    /// Mark the review status.
+    Mark {
+        /// detected / edited / confirmed / added.
+        status: String,
+        /// Block id; default the selection.
+        id: Option<u32>,
+    },
+    /// Add a block.
+    Add {
+        /// Type.
+        #[serde(rename = "type")]
+        type_name: String,
+        /// Survey position.
+        at: [f64; 3],
+    },
+    /// Undo.
+    Undo,
+    /// Redo.
+    Redo,
+    /// Open clouds (replacing the open ones).
+    Open {
+        /// Files.
+        files: Vec<PathBuf>,
+    },
+    /// Open a plan.
+    OpenPlan {
+        /// File.
+        path: PathBuf,
+    },
+    /// Run the pipeline.
+    RunPipeline,
+    /// Export (kind from the extension: .json, .csv, .ply, .obj).
+    Export {
+        /// File.
+        path: PathBuf,
+    },
+    /// Save the session.
+    SaveSession {
+        /// File.
+        path: PathBuf,
+    },
+    /// Camera preset: top, front, side, oblique.
+    View {
+        /// Preset name.
+        preset: String,
+    },
+    /// Point colouring: rgb, height, sensor, instance, type, fitness.
+    PointColor {
+        /// Mode.
+        mode: String,
+    },
+    /// Block colouring: type, fitness.
+    BlockColor {
+        /// Mode.
+        mode: String,
+    },
+    /// Click the widget with this label (as a user would).
+    Click {
+        /// The widget's accessible label.
+        label: String,
+    },
+    /// Write a screenshot now.
+    Screenshot {
+        /// PNG file.
+        path: PathBuf,
+    },
+}
+
+/// Options of a headless run.
+#[derive(Clone, Debug, Default)]
+pub struct HeadlessOptions {
+    /// What to open.
+    pub open: OpenOptions,
+    /// Actions to apply in order.
+    pub actions: Vec<Action>,
+    /// Final screenshot.
+    pub screenshot: Option<PathBuf>,
+    /// Final plan export.
+    pub export: Option<PathBuf>,
+    /// JSON report of the session at the end.
+    pub report: Option<PathBuf>,
+    /// Window size in points.
+    pub size: [f32; 2],
+    /// Autosave file, if any.
+    pub autosave: Option<PathBuf>,
+}
+
+/// Reads a script: a JSON array of actions.
+pub fn read_script(path: &Path) -> Result<Vec<Action>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: not a valid action script", path.display()))
+}
+
+/// Creates a wgpu render state without a window, preferring a software adapter (as the
+/// snapshot tests do). Fails with a message when no adapter is available.
+pub fn create_render_state() -> Result<egui_wgpu::RenderState> {
+    let setup = egui_kittest::wgpu::default_wgpu_setup();
+    let instance = pollster::block_on(setup.new_instance());
+    let config = egui_wgpu::WgpuConfiguration { wgpu_setup: setup, ..Default::default() };
+    pollster::block_on(egui_wgpu::RenderState::create(
+        &config,
+        &instance,
+        None,
+        egui_wgpu::RendererOptions::PREDICTABLE,
+    ))
+    .map_err(|e| {
+        anyhow!(
+            "no wgpu adapter for headless rendering ({e}); on Linux install Mesa's software Vulkan \
+             (apt install mesa-vulkan-drivers libvulkan1)"
+        )
+    })
+}
+
+/// The headless app.
+pub struct Headless {
+    /// The harness driving [`App::ui`].
+    pub harness: Harness<'static, App>,
+    /// The adapter's name, for reports.
+    pub adapter: String,
+}
+
+/// How long to wait for background jobs before giving up.
+const JOB_TIMEOUT: Duration = Duration::from_secs(300);
+
+impl Headless {
+    /// Starts the app offscreen with a window of `size` points.
+    pub fn new(size: [f32; 2], autosave: Option<PathBuf>) -> Result<Headless> {
+        let rs = create_render_state()?;
+        let adapter = rs.adapter.get_info().name;
+        super::viewport::renderer::install(&rs);
+        let mut app = App::new(true);
+        app.autosave = autosave.map(super::autosave::Autosave::new);
+        let harness = Harness::builder()
+            .with_size(egui::vec2(size[0], size[1]))
+            .with_accessibility_check(false)
+            .allow_missing_glyphs()
+            .with_render_cursor(false)
+            .renderer(egui_kittest::wgpu::WgpuTestRenderer::from_render_state(rs))
+            .build_ui_state(|ui: &mut egui::Ui, app: &mut App| app.ui(ui), app);
+        Ok(Headless { harness, adapter })
+    }
+
+    /// The app.
+    pub fn app(&mut self) -> &mut App {
+        self.harness.state_mut()
+    }
+
+    /// Runs frames until no job runs or waits, then two more (layout settles).
+    pub fn settle(&mut self) -> Result<()> {
+        let start = Instant::now();
+        self.harness.step();
+        while self.harness.state().busy() || !self.harness.state().commands.is_empty() {
+            if start.elapsed() > JOB_TIMEOUT {
+                bail!("background jobs did not finish within {} s", JOB_TIMEOUT.as_secs());
+            }
+            std::thread::sleep(Duration::from_millis(5));
+            self.harness.step();
+        }
+        self.harness.step();
+        self.harness.step();
+        Ok(())
+    }
+
+    /// Queues a command and runs it.
+    pub fn command(&mut self, c: Command) -> Result<()> {
+        self.app().commands.push(c);
+        self.settle()
+    }
+
+    /// Renders the current frame to a PNG.
+    pub fn screenshot(&mut self, path: &Path) -> Result<()> {
+        let image = self.harness.render().map_err(|e| anyhow!("rendering failed: {e}"))?;
+        if let Some(dir) = path.parent()
+            && !dir.as_os_str().is_empty()
+        {
+            std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
+        }
+        let mut bytes = Vec::new();
+        image
+            .write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
+            .map_err(|e| anyhow!("encoding {}: {e}", path.display()))?;
+        crate::fs::write_bytes_atomic(path, &bytes).with_context(|| format!("{}", path.display()))
+    }
+
+    fn target(&mut self, id: Option<u32>) -> Result<u32> {
+        id.or(self.app().session.selection).ok_or_else(|| anyhow!("no block given and none selected"))
+    }
+
+    /// Applies one action.
+    pub fn apply(&mut self, a: &Action) -> Result<()> {
+        let c = match a {
+            Action::Select { id } => Command::Select(*id),
+            Action::SetType { type_name, id } => Command::SetType(self.target(*id)?, type_name.clone()),
+            Action::Move { by, id } => Command::Move(self.target(*id)?, DVec3::from_array(*by)),
+            Action::Rotate { axis, deg, id } => {
+                let axis = match axis.as_str() {
+                    "x" => DVec3::X,
+                    "y" => DVec3::Y,
+                    "z" => DVec3::Z,
+                    other => bail!("unknown axis {other:?} (x, y or z)"),
+                };
+                Command::Rotate(self.target(*id)?, axis, *deg)
+            }
+            Action::Delete { id } => Command::Delete(self.target(*id)?),
+            Action::Mark { status, id } => {
+                let st = Status::parse(status).ok_or_else(|| anyhow!("unknown status {status:?}"))?;
+                Command::Mark(self.target(*id)?, st)
+            }
+            Action::Add { type_name, at } => Command::Add(type_name.clone(), DVec3::from_array(*at)),
+            Action::Undo => Command::Undo,
+            Action::Redo => Command::Redo,
+            Action::Open { files } => Command::OpenClouds(crate::cli::parse_inputs(files, None)),
+            Action::OpenPlan { path } => Command::OpenPlan(path.clone()),
+            Action::RunPipeline => Command::RunPipeline,
+            Action::Export { path } => {
+                let kind = ExportKind::from_path(path)
+                    .ok_or_else(|| anyhow!("{}: unknown export kind (use .json, .csv, .ply or .obj)", path.display()))?;
+                Command::Export(kind, path.clone())
+            }
+            Action::SaveSession { path } => Command::SaveSession(path.clone()),
+            Action::View { preset } => {
+                Command::View(Preset::parse(preset).ok_or_else(|| anyhow!("unknown view {preset:?}"))?)
+            }
+            Action::PointColor { mode } => {
+                Command::PointColor(PointColor::parse(mode).ok_or_else(|| anyhow!("unknown point colouring {mode:?}"))?)
+            }
+            Action::BlockColor { mode } => {
+                Command::BlockColor(BlockColor::parse(mode).ok_or_else(|| anyhow!("unknown block colouring {mode:?}"))?)
+            }
+            Action::Click { label } => {
+                let node = self
+                    .harness
+                    .query_by_label(label)
+                    .ok_or_else(|| anyhow!("no widget labelled {label:?} on screen"))?;
+                node.click();
+                return self.settle();
+            }
+            Action::Screenshot { path } => return self.screenshot(path),
+        };
+        self.command(c)
+    }
+
+    /// A JSON report of the session: blocks, selection, history, log.
+    pub fn report(&mut self) -> serde_json::Value {
+        let adapter = self.adapter.clone();
+        let app = self.app();
+        let s = &app.session;
+        serde_json::json!({
+            "adapter": adapter,
+            "points": s.scene.as_ref().map_or(0, |sc| sc.len()),
+            "clouds": s.inputs.iter().map(|i| i.path.display().to_string()).collect::<Vec<_>>(),
+            "catalog": s.catalog.as_ref().map(|c| c.path.display().to_string()),
+            "blocks": s.plan.blocks.len(),
+            "selection": s.selection,
+            "undo": s.history.undo.iter().map(|e| e.label.clone()).collect::<Vec<_>>(),
+            "redo": s.history.redo.iter().map(|e| e.label.clone()).collect::<Vec<_>>(),
+            "errors": s.log.iter().filter(|l| l.level == Level::Error).map(|l| l.text.clone()).collect::<Vec<_>>(),
+            "log": s.log.iter().map(|l| l.text.clone()).collect::<Vec<_>>(),
+        })
+    }
+}
+
+/// Runs the headless mode. Returns the number of errors the session logged (failed opens,
+/// refused edits, failed exports); the caller decides the exit status.
+pub fn run(o: HeadlessOptions) -> Result<usize> {
+    let size = if o.size[0] > 0.0 && o.size[1] > 0.0 { o.size } else { [1280.0, 800.0] };
+    let mut h = Headless::new(size, o.autosave.clone())?;
+    h.app().open(&o.open);
+    h.settle()?;
+    for (i, a) in o.actions.iter().enumerate() {
+        h.apply(a).with_context(|| format!("script action {} ({a:?})", i + 1))?;
+    }
+    if let Some(p) = &o.export {
+        let kind = ExportKind::from_path(p).unwrap_or(ExportKind::PlanJson);
+        h.command(Command::Export(kind, p.clone()))?;
+    }
+    if let Some(p) = &o.screenshot {
+        h.screenshot(p)?;
+    }
+    let report = h.report();
+    if let Some(p) = &o.report {
+        let mut text = serde_json::to_string_pretty(&report)?;
+        text.push('\n');
+        crate::fs::write_bytes_atomic(p, text.as_bytes()).with_context(|| format!("{}", p.display()))?;
+    }
+    let errors: Vec<String> = h.app().session.log.iter().filter(|l| l.level == Level::Error).map(|l| l.text.clone()).collect();
+    for e in &errors {
+        eprintln!("error (shown in the app): {e}");
+    }
+    Ok(errors.len())
+}

@@ -1,0 +1,335 @@
+//! Background jobs: opening files and running the pipeline off the UI thread.
+//!
+//! A job is a closure run on its own thread with a [`Reporter`]: it names each stage,
+//! reports progress within it, writes log lines and checks for cancellation. The UI polls
+//! [`Job::poll`] once per frame, so it never blocks; results are [`JobOutput`]s the session
+//! takes in when they arrive. A failed or cancelled job changes nothing in the session.
+
+use crate::catalog::Catalog;
+use crate::cloud::{Input, PlanDensity, Scene, SensorSource};
+use crate::plan::Plan;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
+use std::sync::Arc;
+
+/// What a finished job hands to the session.
+#[derive(Debug)]
+pub enum JobOutput {
+    /// Survey files read into a scene (replaces the open clouds).
+    Clouds {
+        /// The files as asked for.
+        inputs: Vec<Input>,
+        /// The scene.
+        scene: Scene,
+        /// How each file's sensor was chosen.
+        sources: Vec<SensorSource>,
+    },
+    /// A catalog loaded.
+    Catalog(Catalog),
+    /// A plan read from a file.
+    Plan(Plan, PathBuf),
+    /// A pipeline run's results.
+    Pipeline(PipelineOutput),
+}
+
+/// What the pipeline run produced (the stages that exist today).
+#[derive(Debug, Default)]
+pub struct PipelineOutput {
+    /// Plan-area density of each cloud, in scene order.
+    pub density: Vec<(PathBuf, PlanDensity)>,
+    /// A plan, when a stage produced one (none yet: detection is not implemented).
+    pub plan: Option<Plan>,
+}
+
+/// Why a job ended without output.
+#[derive(Debug, Clone, PartialEq)]
+pub enum JobError {
+    /// The user cancelled it.
+    Cancelled,
+    /// It failed; the message names the file or stage.
+    Failed(String),
+    /// Its thread panicked (a bug); the session is untouched.
+    Panicked,
+}
+
+impl std::fmt::Display for JobError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            JobError::Cancelled => f.write_str("cancelled"),
+            JobError::Failed(m) => f.write_str(m),
+            JobError::Panicked => f.write_str("internal error (the job's thread panicked)"),
+        }
+    }
+}
+
+impl From<anyhow::Error> for JobError {
+    fn from(e: anyhow::Error) -> Self {
+        JobError::Failed(format!("{e:#}"))
+    }
+}
+
+enum Message {
+    Stage { index: usize, count: usize, name: String },
+    Fraction(f32),
+    Log(String),
+}
+
+/// Handed to a job's closure: reports progress and tells about cancellation.
+pub struct Reporter {
+    tx: Sender<Message>,
+    cancel: Arc<AtomicBool>,
+    repaint: Option<egui::Context>,
+}
+
+impl Reporter {
+    fn send(&self, m: Message) {
+        // The receiver is gone only when the job was dropped; then nobody listens.
+        let _ = self.tx.send(m);
+        if let Some(ctx) = &self.repaint {
+            ctx.request_repaint();
+        }
+    }
+
+    /// Starts stage `index` (0-based) of `count`.
+    pub fn stage(&self, index: usize, count: usize, name: impl Into<String>) {
+        self.send(Message::Stage { index, count, name: name.into() });
+    }
+
+    /// Progress within the current stage, 0..=1.
+    pub fn fraction(&self, f: f32) {
+        self.send(Message::Fraction(f.clamp(0.0, 1.0)));
+    }
+
+    /// A line for the log panel.
+    pub fn log(&self, line: impl Into<String>) {
+        self.send(Message::Log(line.into()));
+    }
+
+    /// `Err(Cancelled)` once the user asked to cancel; call between units of work.
+    pub fn check_cancel(&self) -> Result<(), JobError> {
+        if self.cancel.load(Ordering::Relaxed) { Err(JobError::Cancelled) } else { Ok(()) }
+    }
+}
+
+/// Where a job stands, for the progress bar.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Progress {
+    /// Current stage name.
+    pub stage: String,
+    /// Current stage, 0-based.
+    pub index: usize,
+    /// Number of stages.
+    pub count: usize,
+    /// Progress within the stage.
+    pub fraction: f32,
+}
+
+impl Progress {
+    /// Overall progress 0..=1.
+    pub fn overall(&self) -> f32 {
+        if self.count == 0 { 0.0 } else { (self.index as f32 + self.fraction) / self.count as f32 }
+    }
+}
+
+/// What [`Job::poll`] returns.
+pub enum Poll {
+    /// Still running.
+    Running,
+    /// Finished: its result.
+    Done(Result<JobOutput, JobError>),
+}
+
+/// A running job.
+pub struct Job {
+    /// What it does, for the UI ("open clouds", "run pipeline").
+    pub name: String,
+    /// Its progress so far.
+    pub progress: Progress,
+    cancel: Arc<AtomicBool>,
+    rx: Receiver<Message>,
+    thread: Option<std::thread::JoinHandle<Result<JobOutput, JobError>>>,
+}
+
+impl Job {
+    /// Runs `work` on a new thread. `repaint` (the egui context) is woken on each report.
+    pub fn spawn<F>(name: impl Into<String>, repaint: Option<egui::Context>, work: F) -> Result<Job, JobError>
+    where
+        F: FnOnce(&Reporter) -> Result<JobOutput, JobError> + Send + 'static,
+    {
+        let name = name.into();
+        let (tx, rx) = mpsc::channel();
+        let cancel = Arc::new(AtomicBool::new(false));
+        let reporter = Reporter { tx, cancel: cancel.clone(), repaint };
+        let thread = std::thread::Builder::new()
+            .name(format!("blockscan job: {name}"))
+            .spawn(move || {
+                let r = work(&reporter);
+                if let Some(ctx) = &reporter.repaint {
+                    ctx.request_repaint();
+                }
+                r
+            })
+            .map_err(|e| JobError::Failed(format!("could not start a thread: {e}")))?;
+        Ok(Job { name, progress: Progress::default(), cancel, rx, thread: Some(thread) })
+    }
+
+    /// Asks the job to stop at its next check.
+    pub fn cancel(&self) {
+        self.cancel.store(true, Ordering::Relaxed);
+    }
+
+    /// Whether cancel was asked for.
+    pub fn cancelling(&self) -> bool {
+        self.cancel.load(Ordering::Relaxed)
+    }
+
+    /// Takes in reports (log lines go to `log`) and, once the thread has ended, its result.
+    pub fn poll(&mut self, log: &mut dyn FnMut(String)) -> Poll {
+        loop {
+            match self.rx.try_recv() {
+                Ok(Message::Stage { index, count, name }) => {
+                    self.progress = Progress { stage: name, index, count, fraction: 0.0 };
+                }
+                Ok(Message::Fraction(f)) => self.progress.fraction = f,
+                Ok(Message::Log(line)) => log(line),
+                Err(TryRecvError::Empty) | Err(TryRecvError::Disconnected) => break,
+            }
+        }
+        if self.thread.as_ref().is_some_and(|t| t.is_finished()) {
+            let result = match self.thread.take().map(|t| t.join()) {
+                Some(Ok(r)) => r,
+                Some(Err(_)) | None => Err(JobError::Panicked),
+            };
+            // Reports sent just before the end.
+            while let Ok(m) = self.rx.try_recv() {
+                if let Message::Log(line) = m {
+                    log(line);
+                }
+            }
+            return Poll::Done(result);
+        }
+        Poll::Running
+    }
+}
+
+/// Reads survey files (the "open" job).
+pub fn open_clouds(inputs: Vec<Input>, r: &Reporter) -> Result<JobOutput, JobError> {
+    r.stage(0, 1, "read clouds");
+    let names: Vec<String> = inputs.iter().map(|i| i.path.display().to_string()).collect();
+    r.log(format!("reading {}", names.join(", ")));
+    let (scene, sources) = Scene::read(&inputs).map_err(|e| JobError::Failed(e.to_string()))?;
+    r.check_cancel()?;
+    r.fraction(1.0);
+    r.log(format!("read {} points in {} clouds", scene.len(), scene.clouds.len()));
+    Ok(JobOutput::Clouds { inputs, scene, sources })
+}
+
+/// Loads a catalog (the "open catalog" job).
+pub fn open_catalog(path: PathBuf, r: &Reporter) -> Result<JobOutput, JobError> {
+    r.stage(0, 1, "load catalog");
+    let c = Catalog::load(&path).map_err(|e| JobError::Failed(e.to_string()))?;
+    r.log(format!("catalog {}: {} block types", path.display(), c.blocks.len()));
+    Ok(JobOutput::Catalog(c))
+}
+
+/// Reads a plan, JSON or CSV by extension (the "open plan" job).
+pub fn open_plan(path: PathBuf, r: &Reporter) -> Result<JobOutput, JobError> {
+    r.stage(0, 1, "read plan");
+    let is_csv = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("csv"));
+    let plan = if is_csv { crate::plan::read_plan_csv(&path) } else { crate::plan::read_plan(&path) }
+        .map_err(|e| JobError::Failed(e.to_string()))?;
+    r.log(format!("plan {}: {} blocks", path.display(), plan.blocks.len()));
+    Ok(JobOutput::Plan(plan, path))
+}
+
+/// The pipeline as far as its stages exist, on the open scene.
+///
+/// Stages: (1) cloud statistics (plan-area density per cloud) — real; (2) segmentation and
+/// (3) pose fitting — not available in this build: the stage says so in the log and the run
+/// ends without a plan rather than inventing one. Once `detect`/`fit` land, they are called
+/// here with the same reporter.
+pub fn run_pipeline(scene: Arc<Scene>, r: &Reporter) -> Result<JobOutput, JobError> {
+    const STAGES: usize = 3;
+    let mut out = PipelineOutput::default();
+    r.stage(0, STAGES, "cloud statistics");
+    let n = scene.clouds.len().max(1);
+    for (i, cloud) in scene.clouds.iter().enumerate() {
+        r.check_cancel()?;
+        let d = crate::cloud::plan_density(cloud);
+        r.log(format!(
+            "{} ({}): {} points, {:.0} points/m² over {:.0} m² occupied ({} m cells)",
+            cloud.path.display(),
+            cloud.sensor,
+            cloud.len(),
+            d.per_m2,
+            d.area_m2,
+            d.cell_m
+        ));
+        out.density.push((cloud.path.clone(), d));
+        r.fraction((i + 1) as f32 / n as f32);
+    }
+    r.check_cancel()?;
+    r.stage(1, STAGES, "segment blocks");
+    r.log("segmentation: not available in this build (the segmentation stage is not implemented yet); skipped");
+    r.check_cancel()?;
+    r.stage(2, STAGES, "fit poses");
+    r.log("pose fitting: needs segmented instances; skipped. Open a plan (File ▸ Open plan) to review fitted blocks");
+    r.fraction(1.0);
+    Ok(JobOutput::Pipeline(out))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wait(mut job: Job) -> (Result<JobOutput, JobError>, Vec<String>) {
+        let mut log = Vec::new();
+        loop {
+            if let Poll::Done(r) = job.poll(&mut |l| log.push(l)) {
+                return (r, log);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+    }
+
+    #[test]
+    fn a_job_reports_and_returns() {
+        let job = Job::spawn("t", None, |r| {
+            r.stage(0, 2, "a");
+            r.log("hello");
+            Ok(JobOutput::Pipeline(PipelineOutput::default()))
+        })
+        .unwrap();
+        let (res, log) = wait(job);
+        assert!(matches!(res, Ok(JobOutput::Pipeline(_))));
+        assert_eq!(log, vec!["hello".to_string()]);
+    }
+
+    #[test]
+    fn cancel_stops_a_job() {
+        let job = Job::spawn("t", None, |r| loop {
+            r.check_cancel()?;
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        })
+        .unwrap();
+        job.cancel();
+        assert_eq!(wait(job).0.err(), Some(JobError::Cancelled));
+    }
+
+    #[test]
+    fn a_panicking_job_is_an_error_not_a_crash() {
+        let job = Job::spawn("t", None, |_| -> Result<JobOutput, JobError> { panic!("bug") }).unwrap();
+        assert_eq!(wait(job).0.err(), Some(JobError::Panicked));
+    }
+
+    #[test]
+    fn a_missing_file_fails_with_its_name() {
+        let inputs = vec![Input { path: PathBuf::from("/nonexistent/x.ply"), sensor: None }];
+        let job = Job::spawn("open", None, move |r| open_clouds(inputs, r)).unwrap();
+        match wait(job).0 {
+            Err(JobError::Failed(m)) => assert!(m.contains("/nonexistent/x.ply"), "{m}"),
+            other => panic!("{other:?}"),
+        }
+    }
+}

@@ -1,0 +1,482 @@
+//! The desktop app (egui/eframe on wgpu).
+//!
+//! Split like rerun's viewer: [`state`] holds the session (what is open, the selection, the
+//! edit history), [`edit`] the undoable corrections (pure logic), [`viewport`] the 3D view
+//! and its wgpu renderer, [`panels`] the menus, table, inspector, legend and log, [`jobs`]
+//! the background work. The UI never changes the session directly: widgets (and scripts in
+//! the [`headless`] mode) queue [`Command`]s that [`App::ui`] carries out, so the headless
+//! mode exercises exactly the code paths of the window.
+
+pub mod autosave;
+pub mod edit;
+pub mod export;
+pub mod headless;
+pub mod jobs;
+pub mod panels;
+pub mod state;
+pub mod viewport;
+
+use self::edit::Edit;
+use self::export::ExportKind;
+use self::jobs::{Job, JobError, JobOutput, Poll, Reporter};
+use self::state::{Level, Session, SessionFile};
+use self::viewport::camera::Preset;
+use self::viewport::colors::{BlockColor, PointColor};
+use self::viewport::Viewport;
+use crate::cloud::Input;
+use crate::plan::Status;
+use glam::{DMat3, DVec3};
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+
+/// Something the user (or a script) asks the app to do.
+#[derive(Clone, Debug)]
+pub enum Command {
+    /// Open survey files (replaces the clouds).
+    OpenClouds(Vec<Input>),
+    /// Load a catalog.
+    OpenCatalog(PathBuf),
+    /// Open a plan (JSON or CSV).
+    OpenPlan(PathBuf),
+    /// Open a session file.
+    OpenSession(PathBuf),
+    /// Save the session.
+    SaveSession(PathBuf),
+    /// Run the pipeline on the open clouds.
+    RunPipeline,
+    /// Cancel the running job.
+    Cancel,
+    /// Select a block, or nothing.
+    Select(Option<u32>),
+    /// Change a block's type.
+    SetType(u32, String),
+    /// Move a block by a vector (survey frame, m).
+    Move(u32, DVec3),
+    /// Rotate a block about a world axis through its position (degrees).
+    Rotate(u32, DVec3, f64),
+    /// Set a block's pose.
+    SetPose(u32, DVec3, DMat3),
+    /// Delete a block.
+    Delete(u32),
+    /// Add a block of a type at a survey position.
+    Add(String, DVec3),
+    /// Mark a block's review status.
+    Mark(u32, Status),
+    /// Undo the last edit.
+    Undo,
+    /// Redo the last undone edit.
+    Redo,
+    /// Export.
+    Export(ExportKind, PathBuf),
+    /// Camera preset.
+    View(Preset),
+    /// Frame everything.
+    Fit,
+    /// Point colouring.
+    PointColor(PointColor),
+    /// Block colouring.
+    BlockColor(BlockColor),
+}
+
+type Work = Box<dyn FnOnce(&Reporter) -> Result<JobOutput, JobError> + Send>;
+
+/// The app: session, viewport, panel state, the command queue and background jobs.
+pub struct App {
+    /// The open session.
+    pub session: Session,
+    /// The 3D view.
+    pub viewport: Viewport,
+    /// Table sort/filter and other panel state.
+    pub panels: panels::PanelState,
+    /// Commands queued by widgets or scripts, carried out at the end of the frame.
+    pub commands: Vec<Command>,
+    job: Option<Job>,
+    pending: VecDeque<(String, Work)>,
+    /// Autosave, when enabled.
+    pub autosave: Option<autosave::Autosave>,
+    /// A session left by a crash, offered for recovery.
+    pub recovery: Option<SessionFile>,
+    ctx: Option<egui::Context>,
+}
+
+/// The bundled sample: clouds, catalog, plan (paths relative to the crate, checked at run time).
+pub fn sample_paths() -> (Vec<Input>, PathBuf, PathBuf) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
+    let inputs = vec![
+        Input { path: root.join("samples/sample_uav.ply"), sensor: Some(crate::cloud::Sensor::Uav) },
+        Input { path: root.join("samples/sample_mbes.xyz"), sensor: Some(crate::cloud::Sensor::Mbes) },
+    ];
+    (inputs, root.join("blocks/catalog.toml"), root.join("samples/sample_truth.json"))
+}
+
+impl App {
+    /// An empty app. `gpu`: whether the viewport renderer was installed.
+    pub fn new(gpu: bool) -> App {
+        let mut viewport = Viewport::default();
+        viewport.gpu = gpu;
+        App {
+            session: Session::default(),
+            viewport,
+            panels: panels::PanelState::default(),
+            commands: Vec::new(),
+            job: None,
+            pending: VecDeque::new(),
+            autosave: None,
+            recovery: None,
+            ctx: None,
+        }
+    }
+
+    /// Whether a job runs or waits.
+    pub fn busy(&self) -> bool {
+        self.job.is_some() || !self.pending.is_empty()
+    }
+
+    /// The running job's name and progress.
+    pub fn job_progress(&self) -> Option<(&str, &jobs::Progress, bool)> {
+        self.job.as_ref().map(|j| (j.name.as_str(), &j.progress, j.cancelling()))
+    }
+
+    fn queue_job(&mut self, name: impl Into<String>, work: Work) {
+        self.pending.push_back((name.into(), work));
+    }
+
+    fn pump_jobs(&mut self) {
+        if let Some(job) = &mut self.job {
+            let mut lines = Vec::new();
+            let poll = job.poll(&mut |l| lines.push(l));
+            let name = job.name.clone();
+            for l in lines {
+                self.session.log(Level::Info, l);
+            }
+            if let Poll::Done(result) = poll {
+                self.job = None;
+                match result {
+                    Ok(out) => self.take_output(out),
+                    Err(JobError::Cancelled) => {
+                        self.session.log(Level::Warn, format!("{name}: cancelled; session unchanged"));
+                        self.pending.clear();
+                    }
+                    Err(e) => {
+                        self.session.log(Level::Error, format!("{name} failed: {e}; session unchanged"));
+                        self.pending.clear();
+                    }
+                }
+            }
+        }
+        if self.job.is_none()
+            && let Some((name, work)) = self.pending.pop_front()
+        {
+            match Job::spawn(name.clone(), self.ctx.clone(), work) {
+                Ok(j) => self.job = Some(j),
+                Err(e) => self.session.log(Level::Error, format!("{name}: {e}")),
+            }
+        }
+    }
+
+    fn take_output(&mut self, out: JobOutput) {
+        match out {
+            JobOutput::Clouds { inputs, scene, sources } => {
+                for (i, s) in inputs.iter().zip(&sources) {
+                    if *s != crate::cloud::SensorSource::Given {
+                        self.session.log(Level::Info, format!("{}: sensor {:?} ({s:?})", i.path.display(), i.sensor));
+                    }
+                }
+                self.session.set_scene(inputs, scene);
+            }
+            JobOutput::Catalog(c) => self.session.set_catalog(c),
+            JobOutput::Plan(p, path) => self.session.set_plan(p, Some(path)),
+            JobOutput::Pipeline(out) => {
+                self.session.log(
+                    Level::Info,
+                    format!("pipeline finished: statistics for {} clouds; no detection stage yet", out.density.len()),
+                );
+                if let Some(plan) = out.plan {
+                    self.session.set_plan(plan, None);
+                }
+            }
+        }
+    }
+
+    /// Queues opening the bundled sample (clouds, catalog, truth plan as the fitted blocks).
+    pub fn open_sample(&mut self) {
+        let (inputs, catalog, plan) = sample_paths();
+        self.commands.push(Command::OpenClouds(inputs));
+        self.commands.push(Command::OpenCatalog(catalog));
+        self.commands.push(Command::OpenPlan(plan));
+    }
+
+    /// Carries out one command.
+    pub fn execute(&mut self, c: Command) {
+        let s = &mut self.session;
+        match c {
+            Command::OpenClouds(inputs) => self.queue_job("open clouds", Box::new(move |r| jobs::open_clouds(inputs, r))),
+            Command::OpenCatalog(p) => self.queue_job("open catalog", Box::new(move |r| jobs::open_catalog(p, r))),
+            Command::OpenPlan(p) => self.queue_job("open plan", Box::new(move |r| jobs::open_plan(p, r))),
+            Command::OpenSession(p) => match SessionFile::read(&p) {
+                Ok(f) => self.restore(f),
+                Err(e) => s.log(Level::Error, format!("{e:#}")),
+            },
+            Command::SaveSession(p) => match s.to_file().write(&p) {
+                Ok(()) => s.log(Level::Info, format!("saved session to {}", p.display())),
+                Err(e) => s.log(Level::Error, format!("{e:#}")),
+            },
+            Command::RunPipeline => match s.scene.clone() {
+                Some(scene) => self.queue_job("run pipeline", Box::new(move |r| jobs::run_pipeline(scene, r))),
+                None => s.log(Level::Error, "run pipeline: open survey clouds first"),
+            },
+            Command::Cancel => {
+                self.pending.clear();
+                if let Some(j) = &self.job {
+                    j.cancel();
+                }
+            }
+            Command::Select(id) => s.select(id),
+            Command::SetType(id, t) => {
+                let e = Edit::set_type(&s.plan, id, &t, &s.type_names());
+                s.apply(e);
+            }
+            Command::Move(id, d) => {
+                let e = Edit::translate(&s.plan, id, d);
+                s.apply(e);
+            }
+            Command::Rotate(id, axis, deg) => {
+                let e = Edit::rotate(&s.plan, id, axis, deg);
+                s.apply(e);
+            }
+            Command::SetPose(id, p, r) => {
+                let e = Edit::set_pose(&s.plan, id, p, r);
+                s.apply(e);
+            }
+            Command::Delete(id) => {
+                let e = Edit::delete(&s.plan, id);
+                s.apply(e);
+            }
+            Command::Add(t, p) => {
+                let known = s.type_names();
+                if !known.is_empty() && !known.contains(&t) {
+                    s.log(Level::Error, format!("add: unknown block type {t:?}"));
+                } else {
+                    let id = edit::next_id(&s.plan);
+                    let e = Edit::add(&s.plan, crate::plan::Block::new(id, t, p, DMat3::IDENTITY));
+                    if s.apply(e) {
+                        s.select(Some(id));
+                    }
+                }
+            }
+            Command::Mark(id, st) => {
+                let e = Edit::set_status(&s.plan, id, st);
+                s.apply(e);
+            }
+            Command::Undo => s.undo(),
+            Command::Redo => s.redo(),
+            Command::Export(kind, path) => match export::export(s, kind, &path) {
+                Ok(m) => s.log(Level::Info, m),
+                Err(e) => s.log(Level::Error, format!("export failed: {e:#}")),
+            },
+            Command::View(p) => self.viewport.preset(&self.session, p),
+            Command::Fit => self.viewport.fit(&self.session),
+            Command::PointColor(m) => self.viewport.point_color = m,
+            Command::BlockColor(m) => self.viewport.block_color = m,
+        }
+    }
+
+    /// Restores a saved or recovered session: the plan and history now, files in the background.
+    pub fn restore(&mut self, f: SessionFile) {
+        let inputs = f.inputs();
+        let catalog = f.catalog.clone();
+        self.session.set_plan(f.plan, f.plan_path);
+        self.session.history = f.history;
+        self.session.select(f.selection);
+        if !inputs.is_empty() {
+            self.execute(Command::OpenClouds(inputs));
+        }
+        if let Some(c) = catalog {
+            self.execute(Command::OpenCatalog(c));
+        }
+        self.session.log(Level::Info, "session restored");
+    }
+
+    /// Takes files dropped on the window: clouds, or a plan / catalog / session by extension.
+    fn dropped(&mut self, paths: Vec<PathBuf>) {
+        let mut clouds = Vec::new();
+        for p in paths {
+            let ext = p.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).unwrap_or_default();
+            let name = p.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_ascii_lowercase();
+            if ext == "toml" {
+                self.commands.push(Command::OpenCatalog(p));
+            } else if name.ends_with(".session.json") {
+                self.commands.push(Command::OpenSession(p));
+            } else if ext == "json" {
+                self.commands.push(Command::OpenPlan(p));
+            } else {
+                clouds.push(Input { path: p, sensor: None });
+            }
+        }
+        if !clouds.is_empty() {
+            self.commands.push(Command::OpenClouds(clouds));
+        }
+    }
+
+    /// One frame: jobs, shortcuts, panels, viewport, then the queued commands and autosave.
+    pub fn ui(&mut self, ui: &mut egui::Ui) {
+        if self.ctx.is_none() {
+            self.ctx = Some(ui.ctx().clone());
+        }
+        self.pump_jobs();
+        let dropped: Vec<PathBuf> = ui.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).collect());
+        if !dropped.is_empty() {
+            self.dropped(dropped);
+        }
+        self.shortcuts(ui);
+        panels::top_ui(self, ui);
+        panels::bottom_ui(self, ui);
+        panels::left_ui(self, ui);
+        panels::right_ui(self, ui);
+        egui::CentralPanel::default().frame(egui::Frame::NONE).show(ui, |ui| {
+            let out = self.viewport.ui(ui, &self.session);
+            if let Some(hit) = out.clicked {
+                self.commands.push(Command::Select(hit));
+            }
+            panels::gizmo_ui(self, ui);
+        });
+        panels::recovery_ui(self, ui);
+        let commands = std::mem::take(&mut self.commands);
+        let had_edits = !commands.is_empty();
+        for c in commands {
+            self.execute(c);
+        }
+        self.pump_jobs();
+        if self.busy() {
+            ui.ctx().request_repaint_after(std::time::Duration::from_millis(50));
+        }
+        let pointer_down = ui.input(|i| i.pointer.any_down());
+        if let Some(a) = &mut self.autosave
+            && let Some(Err(e)) = a.tick(&mut self.session, had_edits && !pointer_down)
+        {
+            self.session.log(Level::Error, format!("autosave failed: {e:#}"));
+        }
+    }
+
+    fn shortcuts(&mut self, ui: &egui::Ui) {
+        if ui.ctx().egui_wants_keyboard_input() {
+            return;
+        }
+        use egui::{Key, KeyboardShortcut, Modifiers};
+        let redo = KeyboardShortcut::new(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
+        let undo = KeyboardShortcut::new(Modifiers::COMMAND, Key::Z);
+        let (do_redo, do_undo, del, fit) = ui.ctx().input_mut(|i| {
+            let r = i.consume_shortcut(&redo);
+            let u = i.consume_shortcut(&undo);
+            let d = i.key_pressed(Key::Delete);
+            let f = i.key_pressed(Key::F) && i.modifiers.is_none();
+            (r, u, d, f)
+        });
+        if do_redo {
+            self.commands.push(Command::Redo);
+        } else if do_undo {
+            self.commands.push(Command::Undo);
+        }
+        if del && let Some(id) = self.session.selection {
+            self.commands.push(Command::Delete(id));
+        }
+        if fit {
+            self.commands.push(Command::Fit);
+        }
+    }
+}
+
+/// eframe shell: the window, the wgpu renderer, autosave and recovery.
+pub struct WindowApp(pub App);
+
+impl eframe::App for WindowApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.0.ui(ui);
+    }
+
+    fn on_exit(&mut self) {
+        if let Some(a) = &self.0.autosave
+            && self.0.session.unsaved_edits == 0
+            && let Err(e) = a.clear()
+        {
+            eprintln!("could not remove the autosave file {}: {e}", a.path.display());
+        }
+    }
+}
+
+/// What to open when the window starts.
+#[derive(Clone, Debug, Default)]
+pub struct OpenOptions {
+    /// Clouds.
+    pub clouds: Vec<Input>,
+    /// Catalog.
+    pub catalog: Option<PathBuf>,
+    /// Plan.
+    pub plan: Option<PathBuf>,
+    /// A session file.
+    pub session: Option<PathBuf>,
+    /// Open the bundled sample when nothing else is given.
+    pub sample_if_empty: bool,
+}
+
+impl App {
+    /// Queues what `o` asks to open.
+    pub fn open(&mut self, o: &OpenOptions) {
+        if let Some(s) = &o.session {
+            self.commands.push(Command::OpenSession(s.clone()));
+            return;
+        }
+        if o.clouds.is_empty() && o.catalog.is_none() && o.plan.is_none() {
+            if o.sample_if_empty {
+                self.open_sample();
+            }
+            return;
+        }
+        if !o.clouds.is_empty() {
+            self.commands.push(Command::OpenClouds(o.clouds.clone()));
+        }
+        if let Some(c) = &o.catalog {
+            self.commands.push(Command::OpenCatalog(c.clone()));
+        }
+        if let Some(p) = &o.plan {
+            self.commands.push(Command::OpenPlan(p.clone()));
+        }
+    }
+}
+
+/// Opens the app window (blocks until it is closed).
+pub fn run_window(open: OpenOptions) -> anyhow::Result<()> {
+    let options = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default().with_inner_size([1400.0, 900.0]).with_title("blockscan"),
+        renderer: eframe::Renderer::Wgpu,
+        // The viewport renderer blits into egui's pass: one sample, no depth buffer.
+        multisampling: 0,
+        depth_buffer: 0,
+        ..Default::default()
+    };
+    eframe::run_native(
+        "blockscan",
+        options,
+        Box::new(move |cc| {
+            let gpu = match &cc.wgpu_render_state {
+                Some(rs) => {
+                    viewport::renderer::install(rs);
+                    true
+                }
+                None => false,
+            };
+            let mut app = App::new(gpu);
+            if let Some(path) = autosave::Autosave::default_path() {
+                match autosave::Autosave::leftover(&path) {
+                    Some(Ok(f)) => app.recovery = Some(f),
+                    Some(Err(e)) => app.session.log(Level::Warn, format!("autosave not readable: {e:#}")),
+                    None => {}
+                }
+                app.autosave = Some(autosave::Autosave::new(path));
+            }
+            app.open(&open);
+            Ok(Box::new(WindowApp(app)))
+        }),
+    )
+    .map_err(|e| anyhow::anyhow!("could not open the window: {e}"))
+}

@@ -1,0 +1,662 @@
+//! The panels around the viewport: menu bar, block table with review queue, inspector with
+//! numeric pose entry, legend, progress and log, the gizmo over the viewport, and the
+//! recovery dialog. Every action is queued as a [`Command`].
+
+use super::export::ExportKind;
+use super::state::Level;
+use super::viewport::camera::Preset;
+use super::viewport::colors::{self, BlockColor, PointColor};
+use super::{App, Command};
+use crate::cloud::Input;
+use crate::plan::{Block, Status};
+use glam::{DVec3, Vec3};
+
+/// Fitness below which a block is flagged for review.
+pub const LOW_FITNESS: f64 = 0.5;
+
+/// Table columns.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Column {
+    /// Block id.
+    Id,
+    /// Type name.
+    Type,
+    /// Fitness.
+    Fitness,
+    /// RMSE.
+    Rmse,
+    /// Points.
+    Points,
+    /// Status.
+    Status,
+}
+
+/// State of the panels that is not session state.
+pub struct PanelState {
+    /// Sort column and ascending?
+    pub sort: (Column, bool),
+    /// Text filter on id, type, status and checks.
+    pub filter: String,
+    /// Show the review queue: unconfirmed blocks, lowest fitness first.
+    pub review_queue: bool,
+    /// Numeric entry: step for moves (m) and rotations (deg).
+    pub step_m: f64,
+    /// Rotation step (deg).
+    pub step_deg: f64,
+    checks: (u64, std::collections::HashMap<u32, String>),
+    show_log: bool,
+}
+
+impl Default for PanelState {
+    fn default() -> Self {
+        PanelState {
+            sort: (Column::Id, true),
+            filter: String::new(),
+            review_queue: false,
+            step_m: 0.1,
+            step_deg: 5.0,
+            checks: (0, Default::default()),
+            show_log: true,
+        }
+    }
+}
+
+/// Per-block checks: low fitness, and near-duplicates (centres closer than a third of the
+/// smaller block's diameter). Volume overlap with neighbours is not checked yet.
+pub fn block_checks(app: &App) -> std::collections::HashMap<u32, String> {
+    let s = &app.session;
+    let diameter = |b: &Block| s.catalog.as_ref().and_then(|c| c.get(&b.type_name)).map_or(1.0, |t| t.diameter);
+    let mut out = std::collections::HashMap::new();
+    for (i, a) in s.plan.blocks.iter().enumerate() {
+        let mut flags = Vec::new();
+        if a.fitness < LOW_FITNESS {
+            flags.push("low fit".to_string());
+        }
+        if s.catalog.as_ref().is_some_and(|c| c.get(&a.type_name).is_none()) {
+            flags.push("unknown type".to_string());
+        }
+        for (j, b) in s.plan.blocks.iter().enumerate() {
+            if i != j && a.position_vec().distance(b.position_vec()) < diameter(a).min(diameter(b)) / 3.0 {
+                flags.push(format!("near {}", b.id));
+            }
+        }
+        if !flags.is_empty() {
+            out.insert(a.id, flags.join(", "));
+        }
+    }
+    out
+}
+
+fn pick_files(title: &str, filters: &[(&str, &[&str])]) -> Vec<std::path::PathBuf> {
+    let mut d = rfd::FileDialog::new().set_title(title);
+    for (name, ext) in filters {
+        d = d.add_filter(*name, ext);
+    }
+    d.pick_files().unwrap_or_default()
+}
+
+fn save_file(title: &str, name: &str, ext: &[&str]) -> Option<std::path::PathBuf> {
+    rfd::FileDialog::new().set_title(title).set_file_name(name).add_filter(title, ext).save_file()
+}
+
+const CLOUDS: &[&str] = &["ply", "las", "laz", "xyz", "txt", "csv", "pts"];
+
+/// The menu bar.
+pub fn top_ui(app: &mut App, ui: &mut egui::Ui) {
+    egui::Panel::top("menu").show(ui, |ui| {
+        egui::MenuBar::new().ui(ui, |ui| {
+            ui.menu_button("File", |ui| file_menu_ui(app, ui));
+            ui.menu_button("Edit", |ui| {
+                let s = &app.session;
+                let undo = s.history.undo_label().map_or("Undo".to_string(), |l| format!("Undo {l}"));
+                if ui.add_enabled(!s.history.undo.is_empty(), egui::Button::new(undo).shortcut_text("Ctrl+Z")).clicked() {
+                    app.commands.push(Command::Undo);
+                }
+                let redo = s.history.redo_label().map_or("Redo".to_string(), |l| format!("Redo {l}"));
+                if ui.add_enabled(!s.history.redo.is_empty(), egui::Button::new(redo).shortcut_text("Ctrl+Shift+Z")).clicked() {
+                    app.commands.push(Command::Redo);
+                }
+                ui.separator();
+                if let Some(id) = app.session.selection
+                    && ui.button(format!("Delete block {id}")).clicked()
+                {
+                    app.commands.push(Command::Delete(id));
+                }
+            });
+            ui.menu_button("View", |ui| {
+                for (p, name) in [(Preset::Top, "Top"), (Preset::Front, "Front"), (Preset::Side, "Side"), (Preset::Oblique, "Oblique")] {
+                    if ui.button(name).clicked() {
+                        app.commands.push(Command::View(p));
+                    }
+                }
+                if ui.button("Fit view (F)").clicked() {
+                    app.commands.push(Command::Fit);
+                }
+                ui.separator();
+                let v = &mut app.viewport;
+                ui.checkbox(&mut v.show_points, "Points");
+                ui.checkbox(&mut v.show_blocks, "Blocks");
+                ui.checkbox(&mut v.transparent, "See-through blocks");
+                ui.checkbox(&mut v.wireframe, "Wireframe");
+                ui.add(egui::Slider::new(&mut v.point_px, 1.0..=8.0).text("point size (px)"));
+                ui.add(egui::Slider::new(&mut v.point_m, 0.0..=0.2).text("splat size (m)"));
+                ui.checkbox(&mut app.panels.show_log, "Log");
+            });
+            ui.menu_button("Pipeline", |ui| {
+                if ui.add_enabled(!app.busy() && app.session.scene.is_some(), egui::Button::new("Run pipeline")).clicked() {
+                    app.commands.push(Command::RunPipeline);
+                }
+                if ui.add_enabled(app.busy(), egui::Button::new("Cancel")).clicked() {
+                    app.commands.push(Command::Cancel);
+                }
+            });
+            ui.separator();
+            ui.label("points:");
+            egui::ComboBox::from_id_salt("point colour").selected_text(app.viewport.point_color.name()).show_ui(ui, |ui| {
+                for m in PointColor::ALL {
+                    if ui.selectable_label(app.viewport.point_color == m, m.name()).clicked() {
+                        app.commands.push(Command::PointColor(m));
+                    }
+                }
+            });
+            ui.label("blocks:");
+            egui::ComboBox::from_id_salt("block colour").selected_text(app.viewport.block_color.name()).show_ui(ui, |ui| {
+                for m in [BlockColor::Type, BlockColor::Fitness] {
+                    if ui.selectable_label(app.viewport.block_color == m, m.name()).clicked() {
+                        app.commands.push(Command::BlockColor(m));
+                    }
+                }
+            });
+        });
+    });
+}
+
+fn file_menu_ui(app: &mut App, ui: &mut egui::Ui) {
+    if ui.button("Open clouds…").clicked() {
+        let files = pick_files("Open survey clouds", &[("Point clouds", CLOUDS)]);
+        if !files.is_empty() {
+            app.commands.push(Command::OpenClouds(files.into_iter().map(|path| Input { path, sensor: None }).collect()));
+        }
+    }
+    if ui.button("Open catalog…").clicked()
+        && let Some(p) = pick_files("Open block catalog", &[("Catalog", &["toml"])]).into_iter().next()
+    {
+        app.commands.push(Command::OpenCatalog(p));
+    }
+    if ui.button("Open plan…").clicked()
+        && let Some(p) = pick_files("Open plan", &[("Plan", &["json", "csv"])]).into_iter().next()
+    {
+        app.commands.push(Command::OpenPlan(p));
+    }
+    if ui.button("Open sample").clicked() {
+        app.open_sample();
+    }
+    ui.separator();
+    if ui.button("Open session…").clicked()
+        && let Some(p) = pick_files("Open session", &[("Session", &["json"])]).into_iter().next()
+    {
+        app.commands.push(Command::OpenSession(p));
+    }
+    if ui.button("Save session…").clicked()
+        && let Some(p) = save_file("Save session", "review.session.json", &["json"])
+    {
+        app.commands.push(Command::SaveSession(p));
+    }
+    ui.separator();
+    for (kind, label, name, ext) in [
+        (ExportKind::PlanJson, "Export plan JSON…", "plan.json", "json"),
+        (ExportKind::PlanCsv, "Export plan CSV…", "plan.csv", "csv"),
+        (ExportKind::LabelledPly, "Export labelled cloud PLY…", "labelled.ply", "ply"),
+        (ExportKind::MeshesObj, "Export posed meshes OBJ…", "blocks.obj", "obj"),
+    ] {
+        if ui.button(label).clicked()
+            && let Some(p) = save_file(label, name, &[ext])
+        {
+            app.commands.push(Command::Export(kind, p));
+        }
+    }
+}
+
+/// Progress bar and log.
+pub fn bottom_ui(app: &mut App, ui: &mut egui::Ui) {
+    egui::Panel::bottom("log").resizable(true).default_size(140.0).show(ui, |ui| {
+        ui.horizontal(|ui| {
+            match app.job_progress() {
+                Some((name, p, cancelling)) => {
+                    let text = format!("{name}: {} ({}/{})", p.stage, p.index + 1, p.count.max(1));
+                    ui.add(egui::ProgressBar::new(p.overall()).text(text).desired_width(360.0));
+                    if cancelling {
+                        ui.label("cancelling…");
+                    } else if ui.button("Cancel").clicked() {
+                        app.commands.push(Command::Cancel);
+                    }
+                }
+                None => {
+                    ui.label("ready");
+                }
+            }
+            if let Some(e) = app.session.last_error() {
+                ui.colored_label(egui::Color32::from_rgb(240, 110, 100), format!("last error: {e}"));
+            }
+        });
+        if app.panels.show_log {
+            ui.separator();
+            egui::ScrollArea::vertical().stick_to_bottom(true).auto_shrink([false, false]).show(ui, |ui| {
+                for l in &app.session.log {
+                    let color = match l.level {
+                        Level::Info => ui.visuals().text_color(),
+                        Level::Warn => egui::Color32::from_rgb(230, 190, 80),
+                        Level::Error => egui::Color32::from_rgb(240, 110, 100),
+                    };
+                    ui.colored_label(color, egui::RichText::new(&l.text).monospace());
+                }
+            });
+        }
+    });
+}
+
+fn sorted_rows(app: &App, checks: &std::collections::HashMap<u32, String>) -> Vec<usize> {
+    let p = &app.panels;
+    let filter = p.filter.to_ascii_lowercase();
+    let blocks = &app.session.plan.blocks;
+    let mut rows: Vec<usize> = (0..blocks.len())
+        .filter(|&i| {
+            let b = &blocks[i];
+            (!p.review_queue || b.status != Status::Confirmed)
+                && (filter.is_empty()
+                    || b.id.to_string() == filter
+                    || b.type_name.to_ascii_lowercase().contains(&filter)
+                    || b.status.name().contains(&filter)
+                    || checks.get(&b.id).is_some_and(|c| c.contains(&filter)))
+        })
+        .collect();
+    let (col, asc) = if p.review_queue { (Column::Fitness, true) } else { p.sort };
+    rows.sort_by(|&i, &j| {
+        let (a, b) = (&blocks[i], &blocks[j]);
+        let o = match col {
+            Column::Id => a.id.cmp(&b.id),
+            Column::Type => a.type_name.cmp(&b.type_name),
+            Column::Fitness => a.fitness.total_cmp(&b.fitness),
+            Column::Rmse => a.rmse.total_cmp(&b.rmse),
+            Column::Points => a.points.cmp(&b.points),
+            Column::Status => a.status.name().cmp(b.status.name()),
+        }
+        .then(a.id.cmp(&b.id));
+        if asc { o } else { o.reverse() }
+    });
+    rows
+}
+
+/// The block table with the review queue.
+pub fn left_ui(app: &mut App, ui: &mut egui::Ui) {
+    egui::Panel::left("blocks").resizable(true).default_size(430.0).show(ui, |ui| {
+        ui.heading(format!("Blocks ({})", app.session.plan.blocks.len()));
+        ui.horizontal(|ui| {
+            ui.label("filter");
+            ui.add(egui::TextEdit::singleline(&mut app.panels.filter).desired_width(120.0));
+            ui.checkbox(&mut app.panels.review_queue, "review queue (lowest fitness first)");
+        });
+        if app.panels.checks.0 != app.session.plan_generation {
+            app.panels.checks = (app.session.plan_generation, block_checks(app));
+        }
+        let checks = app.panels.checks.1.clone();
+        let rows = sorted_rows(app, &checks);
+        const W: [f32; 7] = [36.0, 46.0, 54.0, 58.0, 52.0, 70.0, 90.0];
+        ui.horizontal(|ui| {
+            for (i, (col, name)) in [
+                (Column::Id, "id"),
+                (Column::Type, "type"),
+                (Column::Fitness, "fitness"),
+                (Column::Rmse, "rmse (m)"),
+                (Column::Points, "points"),
+                (Column::Status, "status"),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                let (c, asc) = app.panels.sort;
+                let arrow = if c == col { if asc { " ^" } else { " v" } } else { "" };
+                if ui.add_sized([W[i], 18.0], egui::Button::new(format!("{name}{arrow}")).small()).clicked() {
+                    app.panels.sort = (col, if c == col { !asc } else { true });
+                    app.panels.review_queue = false;
+                }
+            }
+            ui.add_sized([W[6], 18.0], egui::Label::new("checks"));
+        });
+        ui.separator();
+        let row_h = 20.0;
+        egui::ScrollArea::vertical().auto_shrink([false, false]).show_rows(ui, row_h, rows.len(), |ui, range| {
+            for &i in rows.get(range).unwrap_or_default() {
+                let Some(b) = app.session.plan.blocks.get(i) else { continue };
+                let selected = app.session.selection == Some(b.id);
+                let cells = [
+                    b.id.to_string(),
+                    b.type_name.clone(),
+                    format!("{:.3}", b.fitness),
+                    format!("{:.4}", b.rmse),
+                    b.points.to_string(),
+                    b.status.name().to_string(),
+                    checks.get(&b.id).cloned().unwrap_or_default(),
+                ];
+                let id = b.id;
+                let clicked = ui
+                    .horizontal(|ui| {
+                        let mut clicked = false;
+                        for (k, text) in cells.into_iter().enumerate() {
+                            let mut t = egui::RichText::new(text);
+                            if k == 6 {
+                                t = t.color(egui::Color32::from_rgb(240, 150, 90));
+                            }
+                            clicked |= ui.add_sized([W[k], row_h - 2.0], egui::Button::selectable(selected, t)).clicked();
+                        }
+                        clicked
+                    })
+                    .inner;
+                if clicked {
+                    app.commands.push(Command::Select(if selected { None } else { Some(id) }));
+                }
+            }
+        });
+    });
+}
+
+/// Inspector of the selected block, and the legend.
+pub fn right_ui(app: &mut App, ui: &mut egui::Ui) {
+    egui::Panel::right("inspector").resizable(true).default_size(290.0).show(ui, |ui| {
+        egui::ScrollArea::vertical().show(ui, |ui| {
+            inspector_ui(app, ui);
+            ui.separator();
+            legend_ui(app, ui);
+        });
+    });
+}
+
+fn inspector_ui(app: &mut App, ui: &mut egui::Ui) {
+    let Some(b) = app.session.selection.and_then(|id| app.session.plan.block(id)).cloned() else {
+        ui.heading("No block selected");
+        ui.label("Click a block in the view or a row in the table.");
+        return;
+    };
+    ui.heading(format!("Block {}", b.id));
+    let id = b.id;
+    ui.horizontal(|ui| {
+        ui.label("type");
+        egui::ComboBox::from_id_salt("block type").selected_text(&b.type_name).show_ui(ui, |ui| {
+            for t in app.session.type_names() {
+                if ui.selectable_label(t == b.type_name, &t).clicked() && t != b.type_name {
+                    app.commands.push(Command::SetType(id, t));
+                }
+            }
+        });
+    });
+    ui.label(format!("fitness {:.3} · rmse {:.4} m · {} points · {}", b.fitness, b.rmse, b.points, b.status.name()));
+    ui.label("(type changes keep the pose; refitting waits for the pose stage)");
+    ui.separator();
+    ui.label("position (survey, m)");
+    let p = b.position_vec();
+    let mut q = p;
+    egui::Grid::new("position").show(ui, |ui| {
+        for (k, name) in ["x", "y", "z"].into_iter().enumerate() {
+            ui.label(name);
+            ui.add(egui::DragValue::new(&mut q[k]).speed(0.01).fixed_decimals(3));
+            ui.end_row();
+        }
+    });
+    if q != p && q.is_finite() {
+        app.commands.push(Command::SetPose(id, q, b.rotation_matrix()));
+    }
+    let [roll, pitch, yaw] = crate::plan::roll_pitch_yaw_deg(b.rotation_matrix());
+    ui.label(format!("roll {roll:.1}°  pitch {pitch:.1}°  yaw {yaw:.1}°"));
+    ui.horizontal(|ui| {
+        ui.label("step");
+        ui.add(egui::DragValue::new(&mut app.panels.step_m).speed(0.01).range(0.001..=5.0).suffix(" m"));
+        ui.add(egui::DragValue::new(&mut app.panels.step_deg).speed(0.5).range(0.1..=180.0).suffix("°"));
+    });
+    let (sm, sd) = (app.panels.step_m, app.panels.step_deg);
+    egui::Grid::new("nudge").show(ui, |ui| {
+        for (axis, name) in [(DVec3::X, "x"), (DVec3::Y, "y"), (DVec3::Z, "z")] {
+            ui.label(name);
+            if ui.small_button(format!("-{name}")).clicked() {
+                app.commands.push(Command::Move(id, -axis * sm));
+            }
+            if ui.small_button(format!("+{name}")).clicked() {
+                app.commands.push(Command::Move(id, axis * sm));
+            }
+            if ui.small_button(format!("rot+{name}")).clicked() {
+                app.commands.push(Command::Rotate(id, axis, sd));
+            }
+            if ui.small_button(format!("rot-{name}")).clicked() {
+                app.commands.push(Command::Rotate(id, axis, -sd));
+            }
+            ui.end_row();
+        }
+    });
+    ui.separator();
+    ui.horizontal(|ui| {
+        if ui.button("Confirm").clicked() {
+            app.commands.push(Command::Mark(id, Status::Confirmed));
+        }
+        if ui.button("Delete").clicked() {
+            app.commands.push(Command::Delete(id));
+        }
+        if ui.button("Deselect").clicked() {
+            app.commands.push(Command::Select(None));
+        }
+    });
+    if let Some(c) = app.panels.checks.1.get(&id) {
+        ui.colored_label(egui::Color32::from_rgb(240, 150, 90), format!("checks: {c}"));
+    }
+}
+
+fn swatch(ui: &mut egui::Ui, c: [u8; 3], label: &str) {
+    ui.horizontal(|ui| {
+        let (r, _) = ui.allocate_exact_size(egui::vec2(14.0, 14.0), egui::Sense::hover());
+        ui.painter().rect_filled(r, 2.0, egui::Color32::from_rgb(c[0], c[1], c[2]));
+        ui.label(label);
+    });
+}
+
+fn gradient(ui: &mut egui::Ui, f: impl Fn(f32) -> [u8; 3], lo: &str, hi: &str) {
+    ui.horizontal(|ui| {
+        ui.label(lo);
+        let (r, _) = ui.allocate_exact_size(egui::vec2(140.0, 14.0), egui::Sense::hover());
+        let n = 28;
+        for k in 0..n {
+            let c = f(k as f32 / (n - 1) as f32);
+            let x0 = r.left() + r.width() * k as f32 / n as f32;
+            let x1 = r.left() + r.width() * (k + 1) as f32 / n as f32;
+            let cell = egui::Rect::from_min_max(egui::pos2(x0, r.top()), egui::pos2(x1, r.bottom()));
+            ui.painter().rect_filled(cell, 0.0, egui::Color32::from_rgb(c[0], c[1], c[2]));
+        }
+        ui.label(hi);
+    });
+}
+
+fn legend_ui(app: &App, ui: &mut egui::Ui) {
+    ui.heading("Legend");
+    let s = &app.session;
+    let types = super::viewport::type_indices(s);
+    let mut types: Vec<(String, usize)> = types.into_iter().collect();
+    types.sort_by_key(|(_, i)| *i);
+    let used: std::collections::BTreeSet<&str> = s.plan.blocks.iter().map(|b| b.type_name.as_str()).collect();
+    let type_swatches = |ui: &mut egui::Ui| {
+        for (name, i) in &types {
+            if used.contains(name.as_str()) {
+                let n = s.plan.blocks.iter().filter(|b| &b.type_name == name).count();
+                swatch(ui, colors::category(*i), &format!("{name} ({n})"));
+            }
+        }
+    };
+    ui.label(format!("blocks by {}", app.viewport.block_color.name()));
+    match app.viewport.block_color {
+        BlockColor::Type => type_swatches(ui),
+        BlockColor::Fitness => gradient(ui, |t| colors::fitness(t as f64), "0", "1"),
+    }
+    swatch(ui, colors::SELECTED, "selected");
+    ui.label(format!("points by {}", app.viewport.point_color.name()));
+    match app.viewport.point_color {
+        PointColor::Rgb => {
+            ui.label("colours from the files");
+        }
+        PointColor::Height => {
+            let (lo, hi) = s.scene.as_ref().map_or((0.0, 0.0), |sc| {
+                let b = sc.bounds();
+                (b.min.z, b.max.z)
+            });
+            gradient(ui, colors::ramp, &format!("{lo:.1} m"), &format!("{hi:.1} m"));
+        }
+        PointColor::Sensor => {
+            swatch(ui, colors::category(0), "UAV");
+            swatch(ui, colors::category(1), "MBES");
+            swatch(ui, colors::category(7), "other");
+        }
+        PointColor::Instance => {
+            ui.label("a colour per instance id");
+            swatch(ui, colors::UNLABELLED, "no block");
+        }
+        PointColor::Type => {
+            type_swatches(ui);
+            swatch(ui, colors::UNLABELLED, "no block");
+        }
+        PointColor::Fitness => {
+            gradient(ui, |t| colors::fitness(t as f64), "0", "1");
+            swatch(ui, colors::UNLABELLED, "no block");
+        }
+    }
+}
+
+/// The move/rotate gizmo over the selected block: an arrow per axis (drag to move along it)
+/// and a ring about z (drag to turn). One edit per drag, made when the drag ends.
+pub fn gizmo_ui(app: &mut App, ui: &mut egui::Ui) {
+    let Some(b) = app.session.selection.and_then(|id| app.session.plan.block(id)) else { return };
+    let rect = ui.max_rect();
+    let origin = app.session.origin();
+    let centre: Vec3 = (b.position_vec() - origin).as_vec3();
+    let v = &app.viewport;
+    let Some(c) = v.to_screen(rect, centre) else { return };
+    if !rect.contains(c) {
+        return;
+    }
+    let id = b.id;
+    let len = v.camera.distance * 0.12;
+    let painter = ui.painter_at(rect);
+    let axes = [
+        (DVec3::X, egui::Color32::from_rgb(235, 70, 70)),
+        (DVec3::Y, egui::Color32::from_rgb(80, 210, 80)),
+        (DVec3::Z, egui::Color32::from_rgb(80, 140, 250)),
+    ];
+    let mut command = None;
+    for (k, (axis, color)) in axes.into_iter().enumerate() {
+        let Some(tip) = v.to_screen(rect, centre + axis.as_vec3() * len) else { continue };
+        let screen_axis = tip - c;
+        if screen_axis.length() < 4.0 {
+            continue;
+        }
+        let handle = egui::Rect::from_center_size(tip, egui::vec2(18.0, 18.0));
+        let r = ui.interact(handle, ui.scope_id().with(("gizmo axis", k)), egui::Sense::drag());
+        let drag_id = ui.scope_id().with(("gizmo drag", k));
+        let mut total: egui::Vec2 = ui.data(|d| d.get_temp(drag_id)).unwrap_or_default();
+        if r.dragged() {
+            total += r.drag_delta();
+            ui.data_mut(|d| d.insert_temp(drag_id, total));
+        }
+        // Metres along the axis for the drag so far: the drag projected on the screen axis.
+        let metres = (total.dot(screen_axis) / screen_axis.length_sq()) as f64 * len as f64;
+        let shown = if r.dragged() { tip + screen_axis * (metres / len as f64) as f32 } else { tip };
+        let stroke = egui::Stroke::new(if r.hovered() || r.dragged() { 4.0 } else { 2.5 }, color);
+        painter.line_segment([c, shown], stroke);
+        painter.circle_filled(shown, 6.0, color);
+        if r.dragged() {
+            painter.text(shown + egui::vec2(10.0, -10.0), egui::Align2::LEFT_BOTTOM, format!("{metres:+.3} m"), egui::FontId::monospace(12.0), color);
+        }
+        if r.drag_stopped() {
+            ui.data_mut(|d| d.remove::<egui::Vec2>(drag_id));
+            if metres.abs() > 1e-4 {
+                command = Some(Command::Move(id, axis * metres));
+            }
+        }
+    }
+    // Ring about z: drawn as the projected circle; a knob on it turns the block.
+    let ring_r = len * 0.8;
+    let pts: Vec<egui::Pos2> = (0..=48)
+        .filter_map(|i| {
+            let a = i as f32 / 48.0 * std::f32::consts::TAU;
+            v.to_screen(rect, centre + Vec3::new(a.cos(), a.sin(), 0.0) * ring_r)
+        })
+        .collect();
+    let ring_color = egui::Color32::from_rgb(120, 170, 255);
+    painter.add(egui::Shape::line(pts, egui::Stroke::new(1.5, ring_color)));
+    let knob_id = ui.scope_id().with("gizmo ring");
+    let angle: f32 = ui.data(|d| d.get_temp(knob_id)).unwrap_or(0.0);
+    let a0 = -std::f32::consts::FRAC_PI_4;
+    if let Some(knob) = v.to_screen(rect, centre + Vec3::new((a0 + angle).cos(), (a0 + angle).sin(), 0.0) * ring_r) {
+        let r = ui.interact(egui::Rect::from_center_size(knob, egui::vec2(18.0, 18.0)), knob_id.with("h"), egui::Sense::drag());
+        painter.circle_filled(knob, if r.hovered() || r.dragged() { 7.0 } else { 5.0 }, ring_color);
+        if r.dragged()
+            && let Some(p) = r.interact_pointer_pos()
+        {
+            let before = (knob - c).angle();
+            let after = (p - c).angle();
+            let mut d = after - before;
+            if d > std::f32::consts::PI {
+                d -= std::f32::consts::TAU;
+            } else if d < -std::f32::consts::PI {
+                d += std::f32::consts::TAU;
+            }
+            // Screen y points down: a clockwise screen turn is positive here; seen from above that is a negative yaw.
+            let looking_down = v.camera.back().z > 0.0;
+            let sign = if looking_down { -1.0 } else { 1.0 };
+            ui.data_mut(|dd| dd.insert_temp(knob_id, angle + sign * d));
+            painter.text(knob + egui::vec2(10.0, -10.0), egui::Align2::LEFT_BOTTOM, format!("{:+.1}°", angle.to_degrees()), egui::FontId::monospace(12.0), ring_color);
+        }
+        if r.drag_stopped() {
+            ui.data_mut(|dd| dd.remove::<f32>(knob_id));
+            if angle.abs() > 1e-3 {
+                command = Some(Command::Rotate(id, DVec3::Z, angle.to_degrees() as f64));
+            }
+        }
+    }
+    if let Some(cmd) = command {
+        app.commands.push(cmd);
+    }
+}
+
+/// The recovery offer after a crash.
+pub fn recovery_ui(app: &mut App, ui: &mut egui::Ui) {
+    let Some(f) = &app.recovery else { return };
+    let summary = format!(
+        "blockscan did not exit cleanly last time. Recover the autosaved session ({} blocks, {} edits)?",
+        f.plan.blocks.len(),
+        f.history.undo.len()
+    );
+    let mut choice = None;
+    egui::Modal::new(egui::Id::unique("recovery")).show(ui.ctx(), |ui| {
+        ui.heading("Recover session?");
+        ui.label(summary);
+        ui.horizontal(|ui| {
+            if ui.button("Recover").clicked() {
+                choice = Some(true);
+            }
+            if ui.button("Discard").clicked() {
+                choice = Some(false);
+            }
+        });
+    });
+    match choice {
+        Some(true) => {
+            if let Some(f) = app.recovery.take() {
+                app.pending.clear();
+                app.restore(f);
+            }
+        }
+        Some(false) => {
+            app.recovery = None;
+            if let Some(a) = &app.autosave
+                && let Err(e) = a.clear()
+            {
+                app.session.log(Level::Error, format!("could not remove {}: {e}", a.path.display()));
+            }
+        }
+        None => {}
+    }
+}
