@@ -287,10 +287,15 @@ impl Headless {
                 Command::BlockColor(BlockColor::parse(mode).ok_or_else(|| anyhow!("unknown block colouring {mode:?}"))?)
             }
             Action::Click { label } => {
-                let node = self
-                    .harness
-                    .query_by_label(label)
-                    .ok_or_else(|| anyhow!("no widget labelled {label:?} on screen"))?;
+                // Exact label first; else a label that starts the widget's text (menu buttons
+                // carry their shortcut in the label).
+                let node = match self.harness.query_by_label(label) {
+                    Some(n) => n,
+                    None => self
+                        .harness
+                        .query_by_label_contains(label)
+                        .ok_or_else(|| anyhow!("no widget labelled {label:?} on screen"))?,
+                };
                 node.click();
                 return self.settle();
             }

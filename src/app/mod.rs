@@ -149,8 +149,13 @@ impl App {
             for l in lines {
                 self.session.log(Level::Info, l);
             }
-            if let Poll::Done(result) = poll {
+            let cancelled = job.cancelling();
+            if let Poll::Done(mut result) = poll {
                 self.job = None;
+                if cancelled && result.is_ok() {
+                    // Finished before it saw the request: still dropped, as the user asked.
+                    result = Err(JobError::Cancelled);
+                }
                 match result {
                     Ok(out) => self.take_output(out),
                     Err(JobError::Cancelled) => {
@@ -283,6 +288,11 @@ impl App {
 
     /// Restores a saved or recovered session: the plan and history now, files in the background.
     pub fn restore(&mut self, f: SessionFile) {
+        // Whatever was being opened would overwrite the restored session.
+        self.pending.clear();
+        if let Some(j) = &self.job {
+            j.cancel();
+        }
         let inputs = f.inputs();
         let catalog = f.catalog.clone();
         self.session.set_plan(f.plan, f.plan_path);

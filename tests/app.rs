@@ -1,0 +1,217 @@
+//! The app driven headless: the real UI code on egui_kittest's wgpu renderer (software
+//! Vulkan on CI). Rendering must work: a missing adapter fails these tests with a message.
+#![cfg(feature = "gui")]
+
+use blockscan::app::headless::{Action, Headless};
+use blockscan::app::Command;
+use blockscan::plan::{read_plan, Status};
+use egui_kittest::kittest::Queryable;
+use std::path::{Path, PathBuf};
+use std::process::Command as Process;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn truth() -> blockscan::plan::Plan {
+    read_plan(&root().join("assets/samples/sample_truth.json")).expect("truth plan")
+}
+
+/// Runs `blockscan gui --headless` with the sample and a script; returns (status, report).
+fn headless(dir: &Path, script: &str, extra: &[&str]) -> (std::process::ExitStatus, serde_json::Value, String) {
+    let script_path = dir.join("script.json");
+    std::fs::write(&script_path, script).unwrap();
+    let runtime = dir.join("xdg");
+    std::fs::create_dir_all(&runtime).unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&runtime, std::fs::Permissions::from_mode(0o700)).unwrap();
+    }
+    let a = root().join("assets");
+    let out = Process::new(env!("CARGO_BIN_EXE_blockscan"))
+        .env("XDG_RUNTIME_DIR", &runtime)
+        .args(["gui", "--headless", "--open"])
+        .arg(a.join("samples/sample_uav.ply"))
+        .arg(a.join("samples/sample_mbes.xyz"))
+        .arg("--catalog")
+        .arg(a.join("blocks/catalog.toml"))
+        .arg("--plan")
+        .arg(a.join("samples/sample_truth.json"))
+        .arg("--script")
+        .arg(&script_path)
+        .arg("--report")
+        .arg(dir.join("report.json"))
+        .args(extra)
+        .output()
+        .expect("run blockscan");
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    let report = std::fs::read_to_string(dir.join("report.json"))
+        .unwrap_or_else(|e| panic!("no report ({e}); stderr:\n{stderr}"));
+    (out.status, serde_json::from_str(&report).unwrap(), stderr)
+}
+
+/// Share of pixels in the viewport region that differ from its background colour.
+fn drawn_share(png: &Path) -> f64 {
+    let img = image::open(png).expect("screenshot is a PNG").to_rgba8();
+    let (w, h) = img.dimensions();
+    // The viewport is the middle of the window, between the table and the inspector.
+    let (x0, x1, y0, y1) = (w * 45 / 100, w * 70 / 100, h * 20 / 100, h * 70 / 100);
+    let bg = [28u8, 31, 36]; // renderer::BACKGROUND in display values
+    let mut drawn = 0usize;
+    let mut total = 0usize;
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let p = img.get_pixel(x, y).0;
+            total += 1;
+            if (0..3).any(|k| (p[k] as i32 - bg[k] as i32).abs() > 12) {
+                drawn += 1;
+            }
+        }
+    }
+    drawn as f64 / total.max(1) as f64
+}
+
+#[test]
+fn edit_undo_redo_export_and_screenshot() {
+    let dir = tempfile::tempdir().unwrap();
+    let export = dir.path().join("plan.json");
+    let shot = dir.path().join("shot.png");
+    let script = r#"[
+        {"action": "select", "id": 7},
+        {"action": "set_type", "type": "TP4"},
+        {"action": "move", "by": [0.5, 0.0, 0.25]},
+        {"action": "rotate", "axis": "z", "deg": 30},
+        {"action": "undo"},
+        {"action": "undo"},
+        {"action": "redo"},
+        {"action": "delete", "id": 3},
+        {"action": "undo"}
+    ]"#;
+    let (status, report, stderr) = headless(
+        dir.path(),
+        script,
+        &["--export", export.to_str().unwrap(), "--screenshot", shot.to_str().unwrap()],
+    );
+    assert!(status.success(), "headless run failed: {stderr}");
+    assert_eq!(report["errors"], serde_json::json!([]), "{report}");
+    assert!(report["adapter"].as_str().is_some_and(|a| !a.is_empty()));
+
+    let truth = truth();
+    let plan = read_plan(&export).expect("exported plan reads back");
+    assert_eq!(plan.blocks.len(), truth.blocks.len(), "delete was undone");
+    let (before, after) = (truth.block(7).unwrap(), plan.block(7).unwrap());
+    assert_eq!(before.type_name, "TP8");
+    assert_eq!(after.type_name, "TP4");
+    assert_eq!(after.status, Status::Edited);
+    // The move was redone, the rotation undone.
+    let d = [0.5, 0.0, 0.25];
+    for k in 0..3 {
+        assert!((after.position[k] - before.position[k] - d[k]).abs() < 1e-9, "axis {k}");
+    }
+    for (r, s) in after.rotation.iter().zip(&before.rotation) {
+        for (a, b) in r.iter().zip(s) {
+            assert!((a - b).abs() < 1e-9, "rotation should be back to the truth after undo");
+        }
+    }
+    for (a, b) in plan.blocks.iter().zip(&truth.blocks) {
+        if a.id != 7 {
+            assert_eq!(a, b, "block {} should be untouched", a.id);
+        }
+    }
+    // The delete cleared the redo stack (the undone rotation); undoing it left only the delete to redo.
+    assert_eq!(report["redo"], serde_json::json!(["delete block 3"]));
+
+    let share = drawn_share(&shot);
+    assert!(share > 0.2, "the viewport looks empty: only {:.1}% of its pixels drawn", share * 100.0);
+}
+
+#[test]
+fn a_corrupt_file_shows_an_error_and_keeps_the_session() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("broken.ply");
+    std::fs::write(&bad, b"ply\nformat binary_little_endian 1.0\nelement vertex 1000\nproperty double x\nend_header\n\x01\x02").unwrap();
+    let export = dir.path().join("plan.json");
+    let script = format!(
+        r#"[{{"action": "select", "id": 2}}, {{"action": "set_type", "type": "TP4"}},
+            {{"action": "open", "files": [{:?}]}}, {{"action": "open_plan", "path": {:?}}}]"#,
+        bad.display().to_string(),
+        bad.display().to_string()
+    );
+    let (status, report, _) = headless(dir.path(), &script, &["--export", export.to_str().unwrap()]);
+    assert!(!status.success(), "errors in the session should give a failing exit status");
+    let errors = report["errors"].as_array().unwrap();
+    assert_eq!(errors.len(), 2, "{report}");
+    assert!(errors.iter().all(|e| e.as_str().unwrap().contains("broken.ply")), "errors name the file: {report}");
+    // The session survived: the sample clouds, all blocks and the earlier edit are still there.
+    assert_eq!(report["points"], 101334);
+    assert_eq!(report["blocks"], 30);
+    assert_eq!(report["undo"], serde_json::json!(["set type of block 2 to TP4"]));
+    let plan = read_plan(&export).unwrap();
+    assert_eq!(plan.block(2).unwrap().type_name, "TP4");
+}
+
+fn sample_app() -> Headless {
+    let mut h = Headless::new([1280.0, 800.0], None)
+        .unwrap_or_else(|e| panic!("headless rendering is not available here: {e:#}"));
+    h.app().open_sample();
+    h.settle().unwrap();
+    h
+}
+
+#[test]
+fn clicking_a_row_selects_and_the_edit_menu_undoes() {
+    let mut h = sample_app();
+    assert_eq!(h.app().session.plan.blocks.len(), 30);
+    // The table's id cell of block 12.
+    h.harness.get_by_label("12").click();
+    h.settle().unwrap();
+    assert_eq!(h.app().session.selection, Some(12));
+    h.harness.get_by_label("Delete").click();
+    h.settle().unwrap();
+    assert!(h.app().session.plan.block(12).is_none());
+    h.harness.get_by_label("Edit").click();
+    h.settle().unwrap();
+    h.harness.get_by_label_contains("Undo delete block 12").click();
+    h.settle().unwrap();
+    assert!(h.app().session.plan.block(12).is_some());
+    // Keyboard: Ctrl+Shift+Z redoes.
+    h.harness.key_press_modifiers(egui::Modifiers::COMMAND | egui::Modifiers::SHIFT, egui::Key::Z);
+    h.settle().unwrap();
+    assert!(h.app().session.plan.block(12).is_none());
+}
+
+#[test]
+fn the_pipeline_runs_from_the_menu_and_reports_what_it_did() {
+    let mut h = sample_app();
+    h.harness.get_by_label("Pipeline").click();
+    h.settle().unwrap();
+    h.harness.get_by_label("Run pipeline").click();
+    h.settle().unwrap();
+    let log: Vec<String> = h.app().session.log.iter().map(|l| l.text.clone()).collect();
+    assert!(log.iter().any(|l| l.contains("points/m²")), "{log:#?}");
+    assert!(log.iter().any(|l| l.starts_with("pipeline finished")), "{log:#?}");
+    // No stage invents blocks: the plan is the one opened.
+    assert_eq!(h.app().session.plan.blocks.len(), 30);
+}
+
+#[test]
+fn exports_csv_labelled_cloud_and_meshes() {
+    let mut h = sample_app();
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["p.csv", "labelled.ply", "blocks.obj"] {
+        h.apply(&Action::Export { path: dir.path().join(name) }).unwrap();
+    }
+    assert!(h.app().session.last_error().is_none(), "{:?}", h.app().session.last_error());
+    let csv = blockscan::plan::read_plan_csv(&dir.path().join("p.csv")).unwrap();
+    assert_eq!(csv.blocks.len(), 30);
+    let (cloud, _) = blockscan::cloud::read_ply(&dir.path().join("labelled.ply"), None).unwrap();
+    assert_eq!(cloud.len(), 101334);
+    let instance = cloud.field("instance").expect("instance field");
+    let labelled = (0..cloud.len()).filter(|&i| instance.values.get_f64(i).is_some_and(|v| v >= 0.0)).count();
+    // The sample's labels say 42299 points lie on blocks; labelling by the truth poses finds about those.
+    assert!((35_000..50_000).contains(&labelled), "{labelled} points labelled");
+    let obj = std::fs::read_to_string(dir.path().join("blocks.obj")).unwrap();
+    assert_eq!(obj.lines().filter(|l| l.starts_with("o block_")).count(), 30);
+    let _ = h.command(Command::Fit);
+}
