@@ -106,8 +106,8 @@ fn edit_undo_redo_export_and_screenshot() {
     assert_eq!(after.status, Status::Edited);
     // The move was redone, the rotation undone.
     let d = [0.5, 0.0, 0.25];
-    for k in 0..3 {
-        assert!((after.position[k] - before.position[k] - d[k]).abs() < 1e-9, "axis {k}");
+    for (k, dk) in d.iter().enumerate() {
+        assert!((after.position[k] - before.position[k] - dk).abs() < 1e-9, "axis {k}");
     }
     for (r, s) in after.rotation.iter().zip(&before.rotation) {
         for (a, b) in r.iter().zip(s) {

@@ -284,7 +284,8 @@ mod tests {
         let mut plan = plan3();
         let original = plan.clone();
         let mut h = History::default();
-        h.apply(&mut plan, Edit::set_type(&plan, 2, "TP8", &types()).unwrap()).unwrap();
+        let e = Edit::set_type(&plan, 2, "TP8", &types()).unwrap();
+        h.apply(&mut plan, e).unwrap();
         assert_eq!(plan.block(2).unwrap().type_name, "TP8");
         assert_eq!(plan.block(2).unwrap().status, Status::Edited);
         h.undo(&mut plan).unwrap();
@@ -307,7 +308,8 @@ mod tests {
         let mut plan = plan3();
         let original = plan.clone();
         let mut h = History::default();
-        h.apply(&mut plan, Edit::delete(&plan, 2).unwrap()).unwrap();
+        let e = Edit::delete(&plan, 2).unwrap();
+        h.apply(&mut plan, e).unwrap();
         assert_eq!(plan.blocks.iter().map(|b| b.id).collect::<Vec<_>>(), vec![1, 3]);
         h.undo(&mut plan).unwrap();
         assert_eq!(plan, original);
@@ -320,7 +322,8 @@ mod tests {
         let id = next_id(&plan);
         assert_eq!(id, 4);
         let b = Block::new(id, "TP8", DVec3::new(1005.0, 2001.0, 0.5), DMat3::IDENTITY);
-        h.apply(&mut plan, Edit::add(&plan, b.clone()).unwrap()).unwrap();
+        let e = Edit::add(&plan, b.clone()).unwrap();
+        h.apply(&mut plan, e).unwrap();
         assert_eq!(plan.block(4).unwrap().status, Status::Added);
         assert_eq!(Edit::add(&plan, b), Err(EditError::DuplicateId(4)));
         h.undo(&mut plan).unwrap();
@@ -331,11 +334,13 @@ mod tests {
     fn move_and_rotate_keep_a_proper_rotation_and_exact_position() {
         let mut plan = plan3();
         let mut h = History::default();
-        h.apply(&mut plan, Edit::translate(&plan, 1, DVec3::new(0.25, -0.5, 0.001)).unwrap()).unwrap();
+        let e = Edit::translate(&plan, 1, DVec3::new(0.25, -0.5, 0.001)).unwrap();
+        h.apply(&mut plan, e).unwrap();
         let p = plan.block(1).unwrap().position;
         assert_eq!(p, [1001.25, 1999.5, 1.001]);
         for _ in 0..36 {
-            h.apply(&mut plan, Edit::rotate(&plan, 1, DVec3::Z, 10.0).unwrap()).unwrap();
+            let e = Edit::rotate(&plan, 1, DVec3::Z, 10.0).unwrap();
+        h.apply(&mut plan, e).unwrap();
         }
         plan.validate().unwrap();
         let r = plan.block(1).unwrap().rotation_matrix();
@@ -350,7 +355,8 @@ mod tests {
     fn new_edit_clears_redo_and_batch_undoes_at_once() {
         let mut plan = plan3();
         let mut h = History::default();
-        h.apply(&mut plan, Edit::delete(&plan, 1).unwrap()).unwrap();
+        let e = Edit::delete(&plan, 1).unwrap();
+        h.apply(&mut plan, e).unwrap();
         h.undo(&mut plan).unwrap();
         assert_eq!(h.redo.len(), 1);
         let batch = Edit::batch(
@@ -368,7 +374,8 @@ mod tests {
     fn undo_on_a_changed_plan_fails_and_changes_nothing() {
         let mut plan = plan3();
         let mut h = History::default();
-        h.apply(&mut plan, Edit::set_type(&plan, 1, "TP8", &types()).unwrap()).unwrap();
+        let e = Edit::set_type(&plan, 1, "TP8", &types()).unwrap();
+        h.apply(&mut plan, e).unwrap();
         plan.blocks[0].type_name = "TP2".into(); // changed behind the history's back
         let before = plan.clone();
         assert!(matches!(h.undo(&mut plan), Err(EditError::Mismatch(_))));
@@ -380,7 +387,8 @@ mod tests {
     fn history_serialises() {
         let mut plan = plan3();
         let mut h = History::default();
-        h.apply(&mut plan, Edit::delete(&plan, 3).unwrap()).unwrap();
+        let e = Edit::delete(&plan, 3).unwrap();
+        h.apply(&mut plan, e).unwrap();
         let text = serde_json::to_string(&h).unwrap();
         let back: History = serde_json::from_str(&text).unwrap();
         assert_eq!(back, h);
