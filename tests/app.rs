@@ -2,12 +2,12 @@
 //! Vulkan on CI). Rendering must work: a missing adapter fails these tests with a message.
 #![cfg(feature = "gui")]
 
-use blockscan::app::headless::{Action, Headless};
-use blockscan::app::Command;
+use blockscan::app::headless::{read_script, run, Action, Headless, HeadlessOptions};
+use blockscan::app::{Command, OpenOptions};
+use blockscan::cloud::Input;
 use blockscan::plan::{read_plan, Status};
 use egui_kittest::kittest::Queryable;
 use std::path::{Path, PathBuf};
-use std::process::Command as Process;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -17,38 +17,42 @@ fn truth() -> blockscan::plan::Plan {
     read_plan(&root().join("assets/samples/sample_truth.json")).expect("truth plan")
 }
 
-/// Runs `blockscan gui --headless` with the sample and a script; returns (status, report).
-fn headless(dir: &Path, script: &str, extra: &[&str]) -> (std::process::ExitStatus, serde_json::Value, String) {
+/// Runs the headless mode (the code behind `blockscan gui --headless`) on the sample with a
+/// script; returns (errors the session logged, report). In-process, so it does not depend on
+/// the binary.
+fn headless(dir: &Path, script: &str, extra: &[(&str, &Path)]) -> (usize, serde_json::Value) {
     let script_path = dir.join("script.json");
     std::fs::write(&script_path, script).unwrap();
-    let runtime = dir.join("xdg");
-    std::fs::create_dir_all(&runtime).unwrap();
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        std::fs::set_permissions(&runtime, std::fs::Permissions::from_mode(0o700)).unwrap();
-    }
     let a = root().join("assets");
-    let out = Process::new(env!("CARGO_BIN_EXE_blockscan"))
-        .env("XDG_RUNTIME_DIR", &runtime)
-        .args(["gui", "--headless", "--open"])
-        .arg(a.join("samples/sample_uav.ply"))
-        .arg(a.join("samples/sample_mbes.xyz"))
-        .arg("--catalog")
-        .arg(a.join("blocks/catalog.toml"))
-        .arg("--plan")
-        .arg(a.join("samples/sample_truth.json"))
-        .arg("--script")
-        .arg(&script_path)
-        .arg("--report")
-        .arg(dir.join("report.json"))
-        .args(extra)
-        .output()
-        .expect("run blockscan");
-    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    let report = std::fs::read_to_string(dir.join("report.json"))
-        .unwrap_or_else(|e| panic!("no report ({e}); stderr:\n{stderr}"));
-    (out.status, serde_json::from_str(&report).unwrap(), stderr)
+    let report = dir.join("report.json");
+    let mut o = HeadlessOptions {
+        open: OpenOptions {
+            clouds: vec![
+                Input { path: a.join("samples/sample_uav.ply"), sensor: None },
+                Input { path: a.join("samples/sample_mbes.xyz"), sensor: None },
+            ],
+            catalog: Some(a.join("blocks/catalog.toml")),
+            plan: Some(a.join("samples/sample_truth.json")),
+            session: None,
+            sample_if_empty: false,
+        },
+        actions: read_script(&script_path).expect("script parses"),
+        report: Some(report.clone()),
+        size: [1280.0, 800.0],
+        ..Default::default()
+    };
+    for (flag, path) in extra {
+        let p = Some(path.to_path_buf());
+        match *flag {
+            "export" => o.export = p,
+            "screenshot" => o.screenshot = p,
+            "autosave" => o.autosave = p,
+            other => panic!("unknown option {other}"),
+        }
+    }
+    let errors = run(o).unwrap_or_else(|e| panic!("headless run failed: {e:#}"));
+    let report = std::fs::read_to_string(&report).expect("report written");
+    (errors, serde_json::from_str(&report).unwrap())
 }
 
 /// Share of pixels in the viewport region that differ from its background colour.
@@ -88,12 +92,8 @@ fn edit_undo_redo_export_and_screenshot() {
         {"action": "delete", "id": 3},
         {"action": "undo"}
     ]"#;
-    let (status, report, stderr) = headless(
-        dir.path(),
-        script,
-        &["--export", export.to_str().unwrap(), "--screenshot", shot.to_str().unwrap()],
-    );
-    assert!(status.success(), "headless run failed: {stderr}");
+    let (errors, report) = headless(dir.path(), script, &[("export", &export), ("screenshot", &shot)]);
+    assert_eq!(errors, 0, "{report}");
     assert_eq!(report["errors"], serde_json::json!([]), "{report}");
     assert!(report["adapter"].as_str().is_some_and(|a| !a.is_empty()));
 
@@ -138,8 +138,8 @@ fn a_corrupt_file_shows_an_error_and_keeps_the_session() {
         bad.display().to_string(),
         bad.display().to_string()
     );
-    let (status, report, _) = headless(dir.path(), &script, &["--export", export.to_str().unwrap()]);
-    assert!(!status.success(), "errors in the session should give a failing exit status");
+    let (errors, report) = headless(dir.path(), &script, &[("export", &export)]);
+    assert_eq!(errors, 2, "both failed opens are errors of the run");
     let errors = report["errors"].as_array().unwrap();
     assert_eq!(errors.len(), 2, "{report}");
     assert!(errors.iter().all(|e| e.as_str().unwrap().contains("broken.ply")), "errors name the file: {report}");
@@ -214,4 +214,23 @@ fn exports_csv_labelled_cloud_and_meshes() {
     let obj = std::fs::read_to_string(dir.path().join("blocks.obj")).unwrap();
     assert_eq!(obj.lines().filter(|l| l.starts_with("o block_")).count(), 30);
     let _ = h.command(Command::Fit);
+}
+
+#[test]
+fn an_autosaved_session_is_offered_for_recovery() {
+    let dir = tempfile::tempdir().unwrap();
+    let autosave = dir.path().join("state/autosave.json");
+    // A run that edits and never exits cleanly (headless runs leave the file, like a crash).
+    let (errors, _) = headless(
+        dir.path(),
+        r#"[{"action": "delete", "id": 4}, {"action": "move", "id": 5, "by": [0, 0, 1]}]"#,
+        &[("autosave", &autosave)],
+    );
+    assert_eq!(errors, 0);
+    assert!(autosave.is_file(), "the edits were autosaved");
+    // The next start offers the recovery; accepting it brings the edits and their history back.
+    let (errors, report) = headless(dir.path(), r#"[{"action": "click", "label": "Recover"}]"#, &[("autosave", &autosave)]);
+    assert_eq!(errors, 0, "{report}");
+    assert_eq!(report["blocks"], 29);
+    assert_eq!(report["undo"], serde_json::json!(["delete block 4", "move block 5 by (0.000, 0.000, 1.000) m"]));
 }

@@ -188,6 +188,14 @@ impl Headless {
         let adapter = rs.adapter.get_info().name;
         super::viewport::renderer::install(&rs);
         let mut app = App::new(true);
+        if let Some(path) = &autosave {
+            // As in the window: a file left behind is offered for recovery.
+            match super::autosave::Autosave::leftover(path) {
+                Some(Ok(f)) => app.recovery = Some(f),
+                Some(Err(e)) => app.session.log(Level::Warn, format!("autosave not readable: {e:#}")),
+                None => {}
+            }
+        }
         app.autosave = autosave.map(super::autosave::Autosave::new);
         let harness = Harness::builder()
             .with_size(egui::vec2(size[0], size[1]))
@@ -241,54 +249,12 @@ impl Headless {
         crate::fs::write_bytes_atomic(path, &bytes).with_context(|| format!("{}", path.display()))
     }
 
-    fn target(&mut self, id: Option<u32>) -> Result<u32> {
-        id.or(self.app().session.selection).ok_or_else(|| anyhow!("no block given and none selected"))
-    }
-
     /// Applies one action.
     pub fn apply(&mut self, a: &Action) -> Result<()> {
-        let c = match a {
-            Action::Select { id } => Command::Select(*id),
-            Action::SetType { type_name, id } => Command::SetType(self.target(*id)?, type_name.clone()),
-            Action::Move { by, id } => Command::Move(self.target(*id)?, DVec3::from_array(*by)),
-            Action::Rotate { axis, deg, id } => {
-                let axis = match axis.as_str() {
-                    "x" => DVec3::X,
-                    "y" => DVec3::Y,
-                    "z" => DVec3::Z,
-                    other => bail!("unknown axis {other:?} (x, y or z)"),
-                };
-                Command::Rotate(self.target(*id)?, axis, *deg)
-            }
-            Action::Delete { id } => Command::Delete(self.target(*id)?),
-            Action::Mark { status, id } => {
-                let st = Status::parse(status).ok_or_else(|| anyhow!("unknown status {status:?}"))?;
-                Command::Mark(self.target(*id)?, st)
-            }
-            Action::Add { type_name, at } => Command::Add(type_name.clone(), DVec3::from_array(*at)),
-            Action::Undo => Command::Undo,
-            Action::Redo => Command::Redo,
-            Action::Open { files } => Command::OpenClouds(crate::cli::parse_inputs(files, None)),
-            Action::OpenPlan { path } => Command::OpenPlan(path.clone()),
-            Action::RunPipeline => Command::RunPipeline,
-            Action::Export { path } => {
-                let kind = ExportKind::from_path(path)
-                    .ok_or_else(|| anyhow!("{}: unknown export kind (use .json, .csv, .ply or .obj)", path.display()))?;
-                Command::Export(kind, path.clone())
-            }
-            Action::SaveSession { path } => Command::SaveSession(path.clone()),
-            Action::View { preset } => {
-                Command::View(Preset::parse(preset).ok_or_else(|| anyhow!("unknown view {preset:?}"))?)
-            }
-            Action::PointColor { mode } => {
-                Command::PointColor(PointColor::parse(mode).ok_or_else(|| anyhow!("unknown point colouring {mode:?}"))?)
-            }
-            Action::BlockColor { mode } => {
-                Command::BlockColor(BlockColor::parse(mode).ok_or_else(|| anyhow!("unknown block colouring {mode:?}"))?)
-            }
+        match a {
             Action::Click { label } => {
-                // Exact label first; else a label that starts the widget's text (menu buttons
-                // carry their shortcut in the label).
+                // Exact label first; else a label that contains it (menu buttons carry their
+                // shortcut in the label).
                 let node = match self.harness.query_by_label(label) {
                     Some(n) => n,
                     None => self
@@ -297,31 +263,91 @@ impl Headless {
                         .ok_or_else(|| anyhow!("no widget labelled {label:?} on screen"))?,
                 };
                 node.click();
-                return self.settle();
+                self.settle()
             }
-            Action::Screenshot { path } => return self.screenshot(path),
-        };
-        self.command(c)
+            Action::Screenshot { path } => self.screenshot(path),
+            other => {
+                let c = command_for(self.harness.state(), other)?;
+                self.command(c)
+            }
+        }
     }
 
     /// A JSON report of the session: blocks, selection, history, log.
     pub fn report(&mut self) -> serde_json::Value {
-        let adapter = self.adapter.clone();
-        let app = self.app();
-        let s = &app.session;
-        serde_json::json!({
-            "adapter": adapter,
-            "points": s.scene.as_ref().map_or(0, |sc| sc.len()),
-            "clouds": s.inputs.iter().map(|i| i.path.display().to_string()).collect::<Vec<_>>(),
-            "catalog": s.catalog.as_ref().map(|c| c.path.display().to_string()),
-            "blocks": s.plan.blocks.len(),
-            "selection": s.selection,
-            "undo": s.history.undo.iter().map(|e| e.label.clone()).collect::<Vec<_>>(),
-            "redo": s.history.redo.iter().map(|e| e.label.clone()).collect::<Vec<_>>(),
-            "errors": s.log.iter().filter(|l| l.level == Level::Error).map(|l| l.text.clone()).collect::<Vec<_>>(),
-            "log": s.log.iter().map(|l| l.text.clone()).collect::<Vec<_>>(),
-        })
+        session_report(self.harness.state(), &self.adapter)
     }
+}
+
+/// The command a scripted action stands for (`Click` and `Screenshot` are not commands: they
+/// need the harness).
+pub fn command_for(app: &App, a: &Action) -> Result<Command> {
+    let target = |id: Option<u32>| id.or(app.session.selection).ok_or_else(|| anyhow!("no block given and none selected"));
+    Ok(match a {
+        Action::Select { id } => Command::Select(*id),
+        Action::SetType { type_name, id } => Command::SetType(target(*id)?, type_name.clone()),
+        Action::Move { by, id } => Command::Move(target(*id)?, DVec3::from_array(*by)),
+        Action::Rotate { axis, deg, id } => {
+            let axis = match axis.as_str() {
+                "x" => DVec3::X,
+                "y" => DVec3::Y,
+                "z" => DVec3::Z,
+                other => bail!("unknown axis {other:?} (x, y or z)"),
+            };
+            Command::Rotate(target(*id)?, axis, *deg)
+        }
+        Action::Delete { id } => Command::Delete(target(*id)?),
+        Action::Mark { status, id } => {
+            let st = Status::parse(status).ok_or_else(|| anyhow!("unknown status {status:?}"))?;
+            Command::Mark(target(*id)?, st)
+        }
+        Action::Add { type_name, at } => Command::Add(type_name.clone(), DVec3::from_array(*at)),
+        Action::Undo => Command::Undo,
+        Action::Redo => Command::Redo,
+        Action::Open { files } => Command::OpenClouds(crate::cli::parse_inputs(files, None)),
+        Action::OpenPlan { path } => Command::OpenPlan(path.clone()),
+        Action::RunPipeline => Command::RunPipeline,
+        Action::Export { path } => {
+            let kind = ExportKind::from_path(path)
+                .ok_or_else(|| anyhow!("{}: unknown export kind (use .json, .csv, .ply or .obj)", path.display()))?;
+            Command::Export(kind, path.clone())
+        }
+        Action::SaveSession { path } => Command::SaveSession(path.clone()),
+        Action::View { preset } => Command::View(Preset::parse(preset).ok_or_else(|| anyhow!("unknown view {preset:?}"))?),
+        Action::PointColor { mode } => {
+            Command::PointColor(PointColor::parse(mode).ok_or_else(|| anyhow!("unknown point colouring {mode:?}"))?)
+        }
+        Action::BlockColor { mode } => {
+            Command::BlockColor(BlockColor::parse(mode).ok_or_else(|| anyhow!("unknown block colouring {mode:?}"))?)
+        }
+        Action::Click { .. } | Action::Screenshot { .. } => {
+            bail!("{a:?} needs the headless mode (clicks and screenshots are done through its harness)")
+        }
+    })
+}
+
+/// A JSON report of an app's session: blocks, selection, history, errors, log.
+pub fn session_report(app: &App, adapter: &str) -> serde_json::Value {
+    let s = &app.session;
+    serde_json::json!({
+        "adapter": adapter,
+        "points": s.scene.as_ref().map_or(0, |sc| sc.len()),
+        "clouds": s.inputs.iter().map(|i| i.path.display().to_string()).collect::<Vec<_>>(),
+        "catalog": s.catalog.as_ref().map(|c| c.path.display().to_string()),
+        "blocks": s.plan.blocks.len(),
+        "selection": s.selection,
+        "undo": s.history.undo.iter().map(|e| e.label.clone()).collect::<Vec<_>>(),
+        "redo": s.history.redo.iter().map(|e| e.label.clone()).collect::<Vec<_>>(),
+        "errors": s.log.iter().filter(|l| l.level == Level::Error).map(|l| l.text.clone()).collect::<Vec<_>>(),
+        "log": s.log.iter().map(|l| l.text.clone()).collect::<Vec<_>>(),
+    })
+}
+
+/// Writes a report atomically.
+pub fn write_report(path: &Path, report: &serde_json::Value) -> Result<()> {
+    let mut text = serde_json::to_string_pretty(report)?;
+    text.push('\n');
+    crate::fs::write_bytes_atomic(path, text.as_bytes()).with_context(|| format!("{}", path.display()))
 }
 
 /// Runs the headless mode. Returns the number of errors the session logged (failed opens,
@@ -343,9 +369,7 @@ pub fn run(o: HeadlessOptions) -> Result<usize> {
     }
     let report = h.report();
     if let Some(p) = &o.report {
-        let mut text = serde_json::to_string_pretty(&report)?;
-        text.push('\n');
-        crate::fs::write_bytes_atomic(p, text.as_bytes()).with_context(|| format!("{}", p.display()))?;
+        write_report(p, &report)?;
     }
     let errors: Vec<String> = h.app().session.log.iter().filter(|l| l.level == Level::Error).map(|l| l.text.clone()).collect();
     for e in &errors {

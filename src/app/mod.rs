@@ -396,17 +396,70 @@ impl App {
     }
 }
 
+/// Scripted actions for the real window (tests under Xvfb): applied one by one whenever no
+/// job runs, through the same command queue as the widgets.
+#[derive(Debug, Default)]
+pub struct WindowScript {
+    /// Actions still to do.
+    pub actions: VecDeque<headless::Action>,
+    /// Report written when the script is done.
+    pub report: Option<PathBuf>,
+    /// Close the window when done.
+    pub exit_when_done: bool,
+    done: bool,
+}
+
+impl WindowScript {
+    /// A script.
+    pub fn new(actions: Vec<headless::Action>, report: Option<PathBuf>, exit_when_done: bool) -> WindowScript {
+        WindowScript { actions: actions.into(), report, exit_when_done, done: false }
+    }
+}
+
 /// eframe shell: the window, the wgpu renderer, autosave and recovery.
-pub struct WindowApp(pub App);
+pub struct WindowApp {
+    /// The app.
+    pub app: App,
+    /// A script, when one was given.
+    pub script: Option<WindowScript>,
+}
+
+impl WindowApp {
+    fn drive_script(&mut self, ui: &egui::Ui, frame: &eframe::Frame) {
+        let Some(script) = &mut self.script else { return };
+        if script.done || self.app.busy() || !self.app.commands.is_empty() {
+            return;
+        }
+        ui.ctx().request_repaint();
+        if let Some(a) = script.actions.pop_front() {
+            match headless::command_for(&self.app, &a) {
+                Ok(c) => self.app.commands.push(c),
+                Err(e) => self.app.session.log(Level::Error, format!("script: {e:#}")),
+            }
+            return;
+        }
+        script.done = true;
+        if let Some(p) = &script.report {
+            let adapter = frame.wgpu_render_state().map(|rs| rs.adapter.get_info().name).unwrap_or_default();
+            if let Err(e) = headless::write_report(p, &headless::session_report(&self.app, &adapter)) {
+                self.app.session.log(Level::Error, format!("report: {e:#}"));
+            }
+        }
+        if script.exit_when_done {
+            ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+        }
+    }
+}
 
 impl eframe::App for WindowApp {
-    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
-        self.0.ui(ui);
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
+        self.app.ui(ui);
+        self.drive_script(ui, frame);
     }
 
     fn on_exit(&mut self) {
-        if let Some(a) = &self.0.autosave
-            && self.0.session.unsaved_edits == 0
+        if let Some(a) = &self.app.autosave
+            && self.app.session.unsaved_edits == 0
             && let Err(e) = a.clear()
         {
             eprintln!("could not remove the autosave file {}: {e}", a.path.display());
@@ -455,7 +508,7 @@ impl App {
 }
 
 /// Opens the app window (blocks until it is closed).
-pub fn run_window(open: OpenOptions) -> anyhow::Result<()> {
+pub fn run_window(open: OpenOptions, script: Option<WindowScript>) -> anyhow::Result<()> {
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default().with_inner_size([1400.0, 900.0]).with_title("blockscan"),
         renderer: eframe::Renderer::Wgpu,
@@ -485,7 +538,7 @@ pub fn run_window(open: OpenOptions) -> anyhow::Result<()> {
                 app.autosave = Some(autosave::Autosave::new(path));
             }
             app.open(&open);
-            Ok(Box::new(WindowApp(app)))
+            Ok(Box::new(WindowApp { app, script }))
         }),
     )
     .map_err(|e| anyhow::anyhow!("could not open the window: {e}"))

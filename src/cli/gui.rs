@@ -24,8 +24,8 @@ pub struct GuiArgs {
     /// `--export` and `--report`.
     #[arg(long)]
     pub headless: bool,
-    /// JSON array of actions (headless).
-    #[arg(long, requires = "headless")]
+    /// JSON array of actions, applied in order (headless, or in the window when no job runs).
+    #[arg(long)]
     pub script: Option<PathBuf>,
     /// Write the final frame as PNG (headless).
     #[arg(long, requires = "headless")]
@@ -33,9 +33,12 @@ pub struct GuiArgs {
     /// Export the plan at the end (.json, .csv; .ply labelled cloud; .obj posed meshes) (headless).
     #[arg(long, requires = "headless")]
     pub export: Option<PathBuf>,
-    /// Write a JSON report of the session at the end (headless).
-    #[arg(long, requires = "headless")]
+    /// Write a JSON report of the session at the end (headless, or when the window's script is done).
+    #[arg(long)]
     pub report: Option<PathBuf>,
+    /// Close the window when its script is done (scripted tests of the real window).
+    #[arg(long, requires = "script", conflicts_with = "headless")]
+    pub exit_when_done: bool,
     /// Window size in points, WxH (headless).
     #[arg(long, default_value = "1280x800", requires = "headless")]
     pub size: String,
@@ -66,13 +69,15 @@ pub fn run(a: GuiArgs) -> Result<()> {
         session: a.session.clone(),
         sample_if_empty: true,
     };
-    if !a.headless {
-        return app::run_window(open);
-    }
     let actions = match &a.script {
         Some(p) => app::headless::read_script(p)?,
         None => Vec::new(),
     };
+    if !a.headless {
+        let script = (a.script.is_some() || a.report.is_some())
+            .then(|| app::WindowScript::new(actions, a.report.clone(), a.exit_when_done));
+        return app::run_window(open, script);
+    }
     let errors = app::headless::run(app::headless::HeadlessOptions {
         open,
         actions,
