@@ -14,6 +14,7 @@ use crate::plan::Status;
 use anyhow::{Context, Result, anyhow, bail};
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
+use egui_wgpu::wgpu;
 use glam::DVec3;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -123,6 +124,15 @@ pub enum Action {
         /// PNG file.
         path: PathBuf,
     },
+    /// Time `frames` frames (UI pass + render) while the camera orbits; logged and reported.
+    BenchFrames {
+        /// Number of frames.
+        frames: usize,
+        /// Count them as camera motion (thinned 1 px points, adaptive budget); else every
+        /// frame draws all points as splats.
+        #[serde(default = "yes")]
+        moving: bool,
+    },
 }
 
 /// Options of a headless run.
@@ -176,6 +186,8 @@ pub struct Headless {
     pub harness: Harness<'static, App>,
     /// The adapter's name, for reports.
     pub adapter: String,
+    /// Timings measured during the run (name, value), for the report.
+    pub timings: Vec<(String, f64)>,
 }
 
 /// How long to wait for background jobs before giving up.
@@ -188,6 +200,7 @@ impl Headless {
         let adapter = rs.adapter.get_info().name;
         super::viewport::renderer::install(&rs);
         let mut app = App::new(true);
+        app.viewport.set_software_renderer(rs.adapter.get_info().device_type == wgpu::DeviceType::Cpu);
         if let Some(path) = &autosave {
             // As in the window: a file left behind is offered for recovery.
             match super::autosave::Autosave::leftover(path) {
@@ -204,7 +217,7 @@ impl Headless {
             .with_render_cursor(false)
             .renderer(egui_kittest::wgpu::WgpuTestRenderer::from_render_state(rs))
             .build_ui_state(|ui: &mut egui::Ui, app: &mut App| app.ui(ui), app);
-        Ok(Headless { harness, adapter })
+        Ok(Headless { harness, adapter, timings: Vec::new() })
     }
 
     /// The app.
@@ -232,6 +245,23 @@ impl Headless {
     pub fn command(&mut self, c: Command) -> Result<()> {
         self.app().commands.push(c);
         self.settle()
+    }
+
+    /// Mean wall time of one frame (UI pass and render, read back), the camera orbiting a little
+    /// each frame so that every frame redraws (the moving point budget applies).
+    pub fn bench_frames(&mut self, frames: usize, moving: bool) -> Result<f64> {
+        let frames = frames.max(1);
+        self.harness.render().map_err(|e| anyhow!("rendering failed: {e}"))?;
+        let start = Instant::now();
+        for _ in 0..frames {
+            self.app().viewport.camera.orbit(glam::Vec2::new(2.0, 0.0));
+            if moving {
+                self.app().viewport.mark_moving();
+            }
+            self.harness.step();
+            self.harness.render().map_err(|e| anyhow!("rendering failed: {e}"))?;
+        }
+        Ok(start.elapsed().as_secs_f64() * 1000.0 / frames as f64)
     }
 
     /// Renders the current frame to a PNG.
@@ -266,6 +296,16 @@ impl Headless {
                 self.settle()
             }
             Action::Screenshot { path } => self.screenshot(path),
+            Action::BenchFrames { frames, moving } => {
+                let ms = self.bench_frames(*frames, *moving)?;
+                let points = self.harness.state().viewport.drawn_points;
+                let blocks = self.harness.state().session.plan.blocks.len();
+                let kind = if *moving { "moving" } else { "still" };
+                self.timings.push((format!("{kind}_frame_ms"), ms));
+                let line = format!("bench: {ms:.1} ms per {kind} frame over {frames} frames ({points} points drawn, {blocks} blocks)");
+                self.app().session.log(Level::Info, line);
+                Ok(())
+            }
             other => {
                 let c = command_for(self.harness.state(), other)?;
                 self.command(c)
@@ -275,8 +315,14 @@ impl Headless {
 
     /// A JSON report of the session: blocks, selection, history, log.
     pub fn report(&mut self) -> serde_json::Value {
-        session_report(self.harness.state(), &self.adapter)
+        let mut r = session_report(self.harness.state(), &self.adapter);
+        r["timings"] = self.timings.iter().map(|(k, v)| (k.clone(), serde_json::json!(v))).collect::<serde_json::Map<_, _>>().into();
+        r
     }
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// The command a scripted action stands for (`Click` and `Screenshot` are not commands: they
@@ -320,7 +366,7 @@ pub fn command_for(app: &App, a: &Action) -> Result<Command> {
         Action::BlockColor { mode } => {
             Command::BlockColor(BlockColor::parse(mode).ok_or_else(|| anyhow!("unknown block colouring {mode:?}"))?)
         }
-        Action::Click { .. } | Action::Screenshot { .. } => {
+        Action::Click { .. } | Action::Screenshot { .. } | Action::BenchFrames { .. } => {
             bail!("{a:?} needs the headless mode (clicks and screenshots are done through its harness)")
         }
     })
@@ -354,9 +400,13 @@ pub fn write_report(path: &Path, report: &serde_json::Value) -> Result<()> {
 /// refused edits, failed exports); the caller decides the exit status.
 pub fn run(o: HeadlessOptions) -> Result<usize> {
     let size = if o.size[0] > 0.0 && o.size[1] > 0.0 { o.size } else { [1280.0, 800.0] };
+    let start = Instant::now();
     let mut h = Headless::new(size, o.autosave.clone())?;
     h.app().open(&o.open);
     h.settle()?;
+    h.harness.render().map_err(|e| anyhow!("rendering failed: {e}"))?;
+    // From start (renderer set up, files opened, GPU upload) to the first complete frame.
+    h.timings.push(("first_frame_s".into(), start.elapsed().as_secs_f64()));
     for (i, a) in o.actions.iter().enumerate() {
         h.apply(a).with_context(|| format!("script action {} ({a:?})", i + 1))?;
     }

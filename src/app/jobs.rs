@@ -218,10 +218,11 @@ pub fn open_clouds(inputs: Vec<Input>, r: &Reporter) -> Result<JobOutput, JobErr
     r.stage(0, 1, "read clouds");
     let names: Vec<String> = inputs.iter().map(|i| i.path.display().to_string()).collect();
     r.log(format!("reading {}", names.join(", ")));
+    let start = std::time::Instant::now();
     let (scene, sources) = Scene::read(&inputs).map_err(|e| JobError::Failed(e.to_string()))?;
     r.check_cancel()?;
     r.fraction(1.0);
-    r.log(format!("read {} points in {} clouds", scene.len(), scene.clouds.len()));
+    r.log(format!("read {} points in {} clouds ({:.2} s)", scene.len(), scene.clouds.len(), start.elapsed().as_secs_f64()));
     Ok(JobOutput::Clouds { inputs, scene, sources })
 }
 

@@ -129,7 +129,7 @@ impl App {
 
     /// Whether a job runs or waits.
     pub fn busy(&self) -> bool {
-        self.job.is_some() || !self.pending.is_empty()
+        self.job.is_some() || !self.pending.is_empty() || self.viewport.preparing()
     }
 
     /// The running job's name and progress.
@@ -521,14 +521,21 @@ pub fn run_window(open: OpenOptions, script: Option<WindowScript>) -> anyhow::Re
         "blockscan",
         options,
         Box::new(move |cc| {
-            let gpu = match &cc.wgpu_render_state {
+            let (gpu, cpu) = match &cc.wgpu_render_state {
                 Some(rs) => {
                     viewport::renderer::install(rs);
-                    true
+                    (true, rs.adapter.get_info().device_type == egui_wgpu::wgpu::DeviceType::Cpu)
                 }
-                None => false,
+                None => (false, false),
             };
             let mut app = App::new(gpu);
+            app.viewport.set_software_renderer(cpu);
+            if cpu {
+                app.session.log(
+                    Level::Warn,
+                    format!("software renderer: at most {} points drawn", viewport::SOFTWARE_STILL_BUDGET),
+                );
+            }
             if let Some(path) = autosave::Autosave::default_path() {
                 match autosave::Autosave::leftover(&path) {
                     Some(Ok(f)) => app.recovery = Some(f),

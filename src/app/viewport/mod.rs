@@ -16,22 +16,43 @@ use glam::{DVec3, Vec2, Vec3};
 use std::collections::HashMap;
 use std::sync::Arc;
 
-/// Points drawn while the camera moves.
-pub const MOVING_BUDGET: usize = 1_000_000;
-/// Points drawn when it is still.
+/// Most points drawn while the camera moves; the budget adapts below this to keep moving
+/// frames near [`TARGET_FRAME`].
+pub const MOVING_BUDGET: usize = 2_000_000;
+/// Fewest points drawn while moving.
+pub const MIN_MOVING_BUDGET: usize = 50_000;
+/// Frame time the moving budget aims at.
+pub const TARGET_FRAME: std::time::Duration = std::time::Duration::from_millis(40);
+/// Points drawn when it is still (on a GPU).
 pub const STILL_BUDGET: usize = 50_000_000;
+/// Points drawn when still on a software renderer (llvmpipe draws about a million splats a
+/// second on two cores, so more would make every repaint take seconds).
+pub const SOFTWARE_STILL_BUDGET: usize = 1_000_000;
+
+/// Draw order and positions of a scene's points, made off the UI thread.
+struct Prepared {
+    /// Global point index (over all clouds, in scene order) of each draw slot.
+    order: Arc<Vec<u32>>,
+    /// First global index of each cloud.
+    starts: Arc<Vec<usize>>,
+    positions: Vec<[f32; 3]>,
+}
+
+type ColorKey = (u64, u64, PointColor);
 
 /// The point-cloud part of the viewport data.
 #[derive(Default)]
 struct CloudData {
-    /// Global point index (over all clouds, in scene order) of each draw slot.
-    order: Vec<u32>,
-    /// First global index of each cloud.
-    starts: Vec<usize>,
+    order: Arc<Vec<u32>>,
+    starts: Arc<Vec<usize>>,
     positions: Tagged<[f32; 3]>,
     colors: Tagged<[u8; 4]>,
-    /// (scene generation, plan generation, mode) the colours were made for.
-    made_for: (u64, u64, Option<PointColor>),
+    /// Scene generation of `positions`.
+    positions_for: u64,
+    /// (scene generation, plan generation, mode) of `colors`.
+    colors_for: Option<ColorKey>,
+    pending_positions: Option<(u64, std::sync::mpsc::Receiver<Prepared>)>,
+    pending_colors: Option<(ColorKey, std::sync::mpsc::Receiver<Vec<[u8; 4]>>)>,
 }
 
 /// One block's triangles among the mesh vertices, for picking.
@@ -77,8 +98,11 @@ pub struct Viewport {
     pub transparent: bool,
     /// Block edges.
     pub wireframe: bool,
-    /// Point budget while moving.
+    /// Point budget when still.
+    pub still_budget: usize,
+    /// Point budget while moving (adapted to the measured frame time).
     pub moving_budget: usize,
+    last_frame: Option<std::time::Instant>,
     cloud: CloudData,
     mesh: MeshData,
     fitted_for: u64,
@@ -105,7 +129,9 @@ impl Default for Viewport {
             show_blocks: true,
             transparent: false,
             wireframe: false,
-            moving_budget: MOVING_BUDGET,
+            moving_budget: MOVING_BUDGET / 4,
+            still_budget: STILL_BUDGET,
+            last_frame: None,
             cloud: CloudData::default(),
             mesh: MeshData::default(),
             fitted_for: 0,
@@ -127,6 +153,16 @@ impl Viewport {
     fn next_generation(&mut self) -> u64 {
         self.generation += 1;
         self.generation
+    }
+
+    /// Sets the budgets for the adapter: a software renderer (`cpu`) draws fewer points.
+    pub fn set_software_renderer(&mut self, cpu: bool) {
+        self.still_budget = if cpu { SOFTWARE_STILL_BUDGET } else { STILL_BUDGET };
+    }
+
+    /// Treats this frame as camera motion (the moving point budget applies).
+    pub fn mark_moving(&mut self) {
+        self.last_motion = f64::INFINITY;
     }
 
     /// Frames everything: the clouds, else the blocks.
@@ -158,44 +194,86 @@ impl Viewport {
     }
 
     fn sync_cloud(&mut self, session: &Session) {
+        let t0 = std::time::Instant::now();
+        self.sync_cloud_inner(session);
+        if std::env::var_os("BLOCKSCAN_PROFILE").is_some() {
+            eprintln!("sync_cloud {:?}", t0.elapsed());
+        }
+    }
+
+    fn sync_cloud_inner(&mut self, session: &Session) {
         let scene_gen = session.scene_generation;
         let Some(scene) = session.scene.clone() else {
-            if self.cloud.made_for.0 != scene_gen {
-                self.cloud = CloudData { made_for: (scene_gen, 0, None), ..Default::default() };
+            if self.cloud.positions_for != scene_gen {
+                self.cloud = CloudData { positions_for: scene_gen, ..Default::default() };
                 self.cloud.positions.generation = self.next_generation();
                 self.cloud.colors.generation = self.next_generation();
             }
             return;
         };
-        if self.cloud.made_for.0 != scene_gen {
-            // Draw order: a seeded shuffle, so that any prefix is an even thinning.
-            use rand::seq::SliceRandom;
-            use rand::SeedableRng;
-            let n = scene.len().min(u32::MAX as usize);
-            let mut order: Vec<u32> = (0..n as u32).collect();
-            order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(7));
-            let mut starts = Vec::with_capacity(scene.clouds.len());
-            let mut all = Vec::with_capacity(n);
-            for c in &scene.clouds {
-                starts.push(all.len());
-                all.extend_from_slice(&c.points);
+        // Draw order and positions: a seeded shuffle, so that any prefix is an even thinning.
+        if let Some((g, rx)) = &self.cloud.pending_positions
+            && let Ok(p) = rx.try_recv()
+        {
+            let g = *g;
+            self.cloud.pending_positions = None;
+            if g == scene_gen {
+                self.cloud.order = p.order;
+                self.cloud.starts = p.starts;
+                self.cloud.positions = Tagged { generation: self.next_generation(), data: Arc::new(p.positions) };
+                self.cloud.positions_for = g;
             }
-            let positions: Vec<[f32; 3]> = order.iter().filter_map(|&i| all.get(i as usize).map(|p| p.to_array())).collect();
-            self.cloud.order = order;
-            self.cloud.starts = starts;
-            self.cloud.positions = Tagged { generation: self.next_generation(), data: Arc::new(positions) };
-            self.cloud.made_for = (scene_gen, 0, None);
         }
-        let key = (scene_gen, session.plan_generation, Some(self.point_color));
+        if self.cloud.positions_for != scene_gen
+            && self.cloud.pending_positions.as_ref().is_none_or(|(g, _)| *g != scene_gen)
+        {
+            let (tx, rx) = std::sync::mpsc::channel();
+            let sc = scene.clone();
+            std::thread::spawn(move || {
+                // The receiver may be gone (a newer scene); nothing to do then.
+                let t = std::time::Instant::now();
+                let p = prepare_points(&sc);
+                if std::env::var_os("BLOCKSCAN_PROFILE").is_some() {
+                    eprintln!("prepare points {:?}", t.elapsed());
+                }
+                let _ = tx.send(p);
+            });
+            self.cloud.pending_positions = Some((scene_gen, rx));
+        }
+        if self.cloud.positions_for != scene_gen {
+            return;
+        }
         let plan_matters = matches!(self.point_color, PointColor::Type | PointColor::Fitness);
-        let stale = self.cloud.made_for.0 != key.0
-            || self.cloud.made_for.2 != key.2
-            || (plan_matters && self.cloud.made_for.1 != key.1);
-        if stale {
-            let colors = point_colors(&scene, &self.cloud.order, &self.cloud.starts, self.point_color, session);
-            self.cloud.colors = Tagged { generation: self.next_generation(), data: Arc::new(colors) };
-            self.cloud.made_for = key;
+        let key: ColorKey = (scene_gen, if plan_matters { session.plan_generation } else { 0 }, self.point_color);
+        if let Some((k, rx)) = &self.cloud.pending_colors
+            && let Ok(c) = rx.try_recv()
+        {
+            let k = *k;
+            self.cloud.pending_colors = None;
+            if k.0 == scene_gen {
+                self.cloud.colors = Tagged { generation: self.next_generation(), data: Arc::new(c) };
+                self.cloud.colors_for = Some(k);
+            }
         }
+        if self.cloud.colors_for != Some(key) && self.cloud.pending_colors.as_ref().is_none_or(|(k, _)| *k != key) {
+            let (tx, rx) = std::sync::mpsc::channel();
+            let inputs = ColorInputs::new(session, self.point_color);
+            let (order, starts) = (self.cloud.order.clone(), self.cloud.starts.clone());
+            std::thread::spawn(move || {
+                let t = std::time::Instant::now();
+                let c = point_colors(&scene, &order, &starts, &inputs);
+                if std::env::var_os("BLOCKSCAN_PROFILE").is_some() {
+                    eprintln!("point colours {:?}", t.elapsed());
+                }
+                let _ = tx.send(c);
+            });
+            self.cloud.pending_colors = Some((key, rx));
+        }
+    }
+
+    /// Whether point data is still being prepared in the background.
+    pub fn preparing(&self) -> bool {
+        self.cloud.pending_positions.is_some() || self.cloud.pending_colors.is_some()
     }
 
     fn sync_mesh(&mut self, session: &Session) {
@@ -303,6 +381,9 @@ impl Viewport {
             self.last_motion = now;
         }
         let moving = now - self.last_motion < 0.25;
+        if self.last_motion.is_infinite() && self.last_motion > 0.0 {
+            self.last_motion = now;
+        }
         if moving {
             ui.ctx().request_repaint_after(std::time::Duration::from_millis(300));
         }
@@ -327,7 +408,22 @@ impl Viewport {
 
         let ppp = ui.ctx().pixels_per_point();
         let size_px = [(rect.width() * ppp).round().max(1.0) as u32, (rect.height() * ppp).round().max(1.0) as u32];
-        let budget = if moving { self.moving_budget } else { STILL_BUDGET };
+        // Adapt the moving budget to the wall time between consecutive moving frames.
+        let wall = std::time::Instant::now();
+        if moving {
+            if let Some(prev) = self.last_frame {
+                let dt = wall.duration_since(prev);
+                if dt > TARGET_FRAME * 3 / 2 {
+                    self.moving_budget = (self.moving_budget * 2 / 3).max(MIN_MOVING_BUDGET);
+                } else if dt < TARGET_FRAME * 2 / 3 {
+                    self.moving_budget = (self.moving_budget * 5 / 4).min(MOVING_BUDGET);
+                }
+            }
+            self.last_frame = Some(wall);
+        } else {
+            self.last_frame = None;
+        }
+        let budget = if moving { self.moving_budget.min(self.still_budget) } else { self.still_budget };
         let n = if self.show_points { self.cloud.positions.data.len().min(budget) } else { 0 };
         self.drawn_points = n;
         let frame = Frame {
@@ -340,6 +436,7 @@ impl Viewport {
             points: self.cloud.positions.clone(),
             point_colors: self.cloud.colors.clone(),
             draw_points: n as u32,
+            fast_points: moving,
             mesh: if self.show_blocks { self.mesh.mesh.clone() } else { Tagged::default() },
             mesh_alpha: if self.transparent { 0.45 } else { 1.0 },
             lines: if self.show_blocks { self.mesh.lines.clone() } else { Tagged::default() },
@@ -432,26 +529,57 @@ pub fn type_indices(session: &Session) -> HashMap<String, usize> {
     names.into_iter().enumerate().map(|(i, n)| (n, i)).collect()
 }
 
-fn point_colors(
-    scene: &crate::cloud::Scene,
-    order: &[u32],
-    starts: &[usize],
+/// What point colouring needs from the session (taken on the UI thread).
+struct ColorInputs {
     mode: PointColor,
-    session: &Session,
-) -> Vec<[u8; 4]> {
+    /// Block id → (type index, fitness).
+    blocks: HashMap<i64, (usize, f64)>,
+}
+
+impl ColorInputs {
+    fn new(session: &Session, mode: PointColor) -> ColorInputs {
+        let types = type_indices(session);
+        let blocks = session
+            .plan
+            .blocks
+            .iter()
+            .map(|b| (b.id as i64, (types.get(&b.type_name).copied().unwrap_or(0), b.fitness)))
+            .collect();
+        ColorInputs { mode, blocks }
+    }
+}
+
+fn prepare_points(scene: &crate::cloud::Scene) -> Prepared {
+    use rand::seq::SliceRandom;
+    use rand::SeedableRng;
+    let n = scene.len().min(u32::MAX as usize);
+    let mut order: Vec<u32> = (0..n as u32).collect();
+    order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(7));
+    let mut starts = Vec::with_capacity(scene.clouds.len());
+    let mut total = 0;
+    for c in &scene.clouds {
+        starts.push(total);
+        total += c.points.len();
+    }
+    let point = |g: usize| {
+        let ci = starts.partition_point(|&s| s <= g).saturating_sub(1);
+        scene.clouds.get(ci).and_then(|c| c.points.get(g - starts[ci])).map(|p| p.to_array())
+    };
+    use rayon::prelude::*;
+    let positions = order.par_iter().filter_map(|&g| point(g as usize)).collect();
+    Prepared { order: Arc::new(order), starts: Arc::new(starts), positions }
+}
+
+fn point_colors(scene: &crate::cloud::Scene, order: &[u32], starts: &[usize], inputs: &ColorInputs) -> Vec<[u8; 4]> {
+    let mode = inputs.mode;
+    let blocks = &inputs.blocks;
     let bounds = scene.bounds();
     let (z0, z1) = ((bounds.min.z - scene.origin.z) as f32, (bounds.max.z - scene.origin.z) as f32);
-    let types = type_indices(session);
-    let blocks: HashMap<i64, (usize, f64)> = session
-        .plan
-        .blocks
-        .iter()
-        .map(|b| (b.id as i64, (types.get(&b.type_name).copied().unwrap_or(0), b.fitness)))
-        .collect();
     let instance_fields: Vec<Option<&crate::cloud::FieldValues>> =
         scene.clouds.iter().map(|c| c.field("instance").map(|f| &f.values)).collect();
+    use rayon::prelude::*;
     order
-        .iter()
+        .par_iter()
         .map(|&g| {
             let g = g as usize;
             let ci = starts.partition_point(|&s| s <= g).saturating_sub(1);

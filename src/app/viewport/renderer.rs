@@ -86,6 +86,8 @@ pub struct Frame {
     pub point_colors: Tagged<[u8; 4]>,
     /// How many points to draw (the point budget).
     pub draw_points: u32,
+    /// Draw one-pixel points instead of splats (cheap; while the camera moves).
+    pub fast_points: bool,
     /// Block mesh triangles.
     pub mesh: Tagged<MeshVertex>,
     /// Mesh opacity: 1 opaque, less for see-through blocks.
@@ -140,6 +142,7 @@ struct Targets {
 /// The GPU side of the viewport, kept in egui_wgpu's callback resources.
 pub struct ViewportRenderer {
     points_pipeline: wgpu::RenderPipeline,
+    fast_points_pipeline: wgpu::RenderPipeline,
     mesh_pipeline: wgpu::RenderPipeline,
     mesh_blend_pipeline: wgpu::RenderPipeline,
     lines_pipeline: wgpu::RenderPipeline,
@@ -260,6 +263,10 @@ impl ViewportRenderer {
                 attributes: &col_attr,
             }),
         ];
+        let fast_point_buffers = [
+            Some(wgpu::VertexBufferLayout { array_stride: 12, step_mode: wgpu::VertexStepMode::Vertex, attributes: &pos_attr }),
+            Some(wgpu::VertexBufferLayout { array_stride: 4, step_mode: wgpu::VertexStepMode::Vertex, attributes: &col_attr }),
+        ];
         let mesh_attr = vertex_attrs(&[
             (0, wgpu::VertexFormat::Float32x3, 0),
             (1, wgpu::VertexFormat::Float32x3, 12),
@@ -279,6 +286,15 @@ impl ViewportRenderer {
         })];
         let tri = wgpu::PrimitiveTopology::TriangleList;
         let points_pipeline = pipeline("points", "vs_point", "fs_point", &point_buffers, tri, None, true);
+        let fast_points_pipeline = pipeline(
+            "points (1 px)",
+            "vs_point_fast",
+            "fs_point_fast",
+            &fast_point_buffers,
+            wgpu::PrimitiveTopology::PointList,
+            None,
+            true,
+        );
         let mesh_pipeline = pipeline("mesh", "vs_mesh", "fs_mesh", &mesh_buffers, tri, None, true);
         let mesh_blend_pipeline = pipeline(
             "mesh see-through",
@@ -358,6 +374,7 @@ impl ViewportRenderer {
         });
         ViewportRenderer {
             points_pipeline,
+            fast_points_pipeline,
             mesh_pipeline,
             mesh_blend_pipeline,
             lines_pipeline,
@@ -458,10 +475,15 @@ impl ViewportRenderer {
             pass.set_bind_group(0, &self.uniform_group, &[]);
             let n = f.draw_points.min(self.points.len).min(self.colors.len);
             if let (Some(p), Some(c), true) = (&self.points.buffer, &self.colors.buffer, n > 0) {
-                pass.set_pipeline(&self.points_pipeline);
                 pass.set_vertex_buffer(0, p.slice(..));
                 pass.set_vertex_buffer(1, c.slice(..));
-                pass.draw(0..6, 0..n);
+                if f.fast_points {
+                    pass.set_pipeline(&self.fast_points_pipeline);
+                    pass.draw(0..n, 0..1);
+                } else {
+                    pass.set_pipeline(&self.points_pipeline);
+                    pass.draw(0..6, 0..n);
+                }
             }
             if let (Some(m), true) = (&self.mesh.buffer, self.mesh.len > 0 && f.mesh_alpha > 0.0) {
                 pass.set_pipeline(if f.mesh_alpha < 1.0 { &self.mesh_blend_pipeline } else { &self.mesh_pipeline });

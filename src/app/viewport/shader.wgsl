@@ -131,3 +131,22 @@ fn fs_blit_srgb(in: BlitOut) -> @location(0) vec4<f32> {
     let c = textureSample(blit_texture, blit_sampler, in.uv);
     return vec4<f32>(to_linear(c.rgb), c.a);
 }
+
+struct FastOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) color: vec4<f32>,
+};
+
+// One-pixel points, for frames drawn while the camera moves.
+@vertex
+fn vs_point_fast(@location(0) pos: vec3<f32>, @location(1) color: vec4<f32>) -> FastOut {
+    var out: FastOut;
+    out.clip = u.clip_from_world * vec4<f32>(pos, 1.0);
+    out.color = color;
+    return out;
+}
+
+@fragment
+fn fs_point_fast(in: FastOut) -> @location(0) vec4<f32> {
+    return vec4<f32>(in.color.rgb, 1.0);
+}
