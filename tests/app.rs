@@ -234,3 +234,44 @@ fn an_autosaved_session_is_offered_for_recovery() {
     assert_eq!(report["blocks"], 29);
     assert_eq!(report["undo"], serde_json::json!(["delete block 4", "move block 5 by (0.000, 0.000, 1.000) m"]));
 }
+
+#[test]
+fn clicking_a_block_in_the_view_selects_it_and_the_gizmo_moves_it() {
+    let mut h = sample_app();
+    h.command(Command::View(blockscan::app::viewport::camera::Preset::Top)).unwrap();
+    // Click the centre of block 12's posed mesh (its origin is the volume centroid).
+    let s = &h.harness.state().session;
+    let centre = s.plan.block(12).unwrap().position_vec();
+    let at = h.harness.state().viewport.survey_to_screen(s, centre).expect("block 12 in view");
+    h.harness.hover_at(at);
+    h.harness.step();
+    h.harness.drag_at(at);
+    h.harness.step();
+    h.harness.drop_at(at);
+    h.settle().unwrap();
+    assert_eq!(h.app().session.selection, Some(12), "clicked at {at:?}");
+
+    // Drag the x arrow's tip 60 points along the screen x axis.
+    let before = h.app().session.plan.block(12).unwrap().clone();
+    let len = h.app().viewport.camera.distance as f64 * 0.12;
+    let s = &h.harness.state().session;
+    let tip = h.harness.state().viewport.survey_to_screen(s, centre + glam::DVec3::X * len).unwrap();
+    h.harness.hover_at(tip);
+    h.harness.step();
+    h.harness.drag_at(tip);
+    h.harness.step();
+    for k in 1..=6 {
+        h.harness.hover_at(tip + egui::vec2(10.0 * k as f32, 0.0));
+        h.harness.step();
+    }
+    h.harness.drop_at(tip + egui::vec2(60.0, 0.0));
+    h.settle().unwrap();
+    let after = h.app().session.plan.block(12).unwrap().clone();
+    let undo: Vec<String> = h.app().session.history.undo.iter().map(|e| e.label.clone()).collect();
+    assert_eq!(undo.len(), 1, "one edit per drag: {undo:?}");
+    let dx = after.position[0] - before.position[0];
+    assert!(dx > 0.1, "moved along +x by {dx}");
+    assert_eq!((after.position[1], after.position[2]), (before.position[1], before.position[2]));
+    h.command(Command::Undo).unwrap();
+    assert_eq!(h.app().session.plan.block(12).unwrap(), &before);
+}

@@ -114,6 +114,8 @@ pub struct Viewport {
     pub gpu: bool,
     /// Points drawn in the last frame.
     pub drawn_points: usize,
+    /// Where the viewport was in the last frame (points).
+    pub last_rect: Option<egui::Rect>,
     generation: u64,
 }
 
@@ -140,6 +142,7 @@ impl Default for Viewport {
             hover_key: None,
             gpu: false,
             drawn_points: 0,
+            last_rect: None,
             generation: 0,
         }
     }
@@ -336,6 +339,7 @@ impl Viewport {
     pub fn ui(&mut self, ui: &mut egui::Ui, session: &Session) -> ViewportOutput {
         let mut out = ViewportOutput::default();
         let (rect, response) = ui.allocate_exact_size(ui.available_size(), egui::Sense::click_and_drag());
+        self.last_rect = Some(rect);
         self.sync_cloud(session);
         self.sync_mesh(session);
         if self.fitted_for != session.scene_generation && (session.scene.is_some() || !session.plan.blocks.is_empty())
@@ -484,6 +488,11 @@ impl Viewport {
             painter.line_segment([c, c + v], egui::Stroke::new(2.0, color));
             painter.text(c + v * 1.25, egui::Align2::CENTER_CENTER, label, egui::FontId::proportional(11.0), color);
         }
+    }
+
+    /// Screen position (points) of a survey point in the last frame's viewport.
+    pub fn survey_to_screen(&self, session: &Session, p: DVec3) -> Option<egui::Pos2> {
+        self.to_screen(self.last_rect?, (p - session.origin()).as_vec3())
     }
 
     /// Screen position (points) of a scene point in a viewport rect, if in front of the camera.
