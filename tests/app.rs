@@ -275,3 +275,36 @@ fn clicking_a_block_in_the_view_selects_it_and_the_gizmo_moves_it() {
     h.command(Command::Undo).unwrap();
     assert_eq!(h.app().session.plan.block(12).unwrap(), &before);
 }
+
+#[test]
+fn a_missed_block_is_added_at_the_point_under_the_cursor_and_sessions_reopen() {
+    let mut h = sample_app();
+    h.command(Command::View(blockscan::app::viewport::camera::Preset::Top)).unwrap();
+    let rect = h.app().viewport.last_rect.expect("viewport drawn");
+    h.harness.hover_at(rect.center());
+    h.settle().unwrap();
+    let p = h.app().viewport.hovered_point.expect("a point under the cursor");
+    // The readout is in survey coordinates.
+    assert!(p.x > 531_000.0 && p.y > 3_912_000.0, "{p}");
+    h.harness.key_press(egui::Key::A);
+    h.settle().unwrap();
+    let s = &h.app().session;
+    assert_eq!(s.plan.blocks.len(), 31);
+    let added = s.plan.block(31).expect("new id 31");
+    assert_eq!(added.status, Status::Added);
+    assert_eq!(added.type_name, "TP2", "the catalog's first type");
+    assert_eq!(added.position_vec(), p);
+    assert_eq!(s.selection, Some(31));
+
+    // Save the session, reopen it in a fresh app: plan and undo history come back.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("review.session.json");
+    h.command(Command::SaveSession(path.clone())).unwrap();
+    let mut h2 = Headless::new([1280.0, 800.0], None).unwrap();
+    h2.command(Command::OpenSession(path)).unwrap();
+    let s2 = &h2.app().session;
+    assert_eq!(s2.plan.blocks.len(), 31);
+    assert_eq!(s2.points_len(), 101334);
+    h2.command(Command::Undo).unwrap();
+    assert_eq!(h2.app().session.plan.blocks.len(), 30);
+}

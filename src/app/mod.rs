@@ -375,13 +375,22 @@ impl App {
         use egui::{Key, KeyboardShortcut, Modifiers};
         let redo = KeyboardShortcut::new(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
         let undo = KeyboardShortcut::new(Modifiers::COMMAND, Key::Z);
-        let (do_redo, do_undo, del, fit) = ui.ctx().input_mut(|i| {
+        let (do_redo, do_undo, del, fit, add) = ui.ctx().input_mut(|i| {
             let r = i.consume_shortcut(&redo);
             let u = i.consume_shortcut(&undo);
             let d = i.key_pressed(Key::Delete);
             let f = i.key_pressed(Key::F) && i.modifiers.is_none();
-            (r, u, d, f)
+            let a = i.key_pressed(Key::A) && i.modifiers.is_none();
+            (r, u, d, f, a)
         });
+        // A: add a missed block at the point under the cursor, of the type chosen for new blocks.
+        if add {
+            match (self.viewport.hovered_point, self.panels.new_block_type(&self.session)) {
+                (Some(p), Some(t)) => self.commands.push(Command::Add(t, p)),
+                (None, _) => self.session.log(Level::Warn, "add block: hover over a point of the cloud first"),
+                (_, None) => self.session.log(Level::Warn, "add block: open a catalog first"),
+            }
+        }
         if do_redo {
             self.commands.push(Command::Redo);
         } else if do_undo {

@@ -43,8 +43,18 @@ pub struct PanelState {
     pub step_m: f64,
     /// Rotation step (deg).
     pub step_deg: f64,
+    /// Type of blocks added with the A key (default: the catalog's first type).
+    pub new_type: Option<String>,
     checks: (u64, std::collections::HashMap<u32, String>),
     show_log: bool,
+}
+
+impl PanelState {
+    /// The type a new block gets.
+    pub fn new_block_type(&self, session: &super::state::Session) -> Option<String> {
+        let names = session.type_names();
+        self.new_type.clone().filter(|t| names.contains(t)).or_else(|| names.into_iter().next())
+    }
 }
 
 impl Default for PanelState {
@@ -55,6 +65,7 @@ impl Default for PanelState {
             review_queue: false,
             step_m: 0.1,
             step_deg: 5.0,
+            new_type: None,
             checks: (0, Default::default()),
             show_log: true,
         }
@@ -375,6 +386,17 @@ fn inspector_ui(app: &mut App, ui: &mut egui::Ui) {
     let Some(b) = app.session.selection.and_then(|id| app.session.plan.block(id)).cloned() else {
         ui.heading("No block selected");
         ui.label("Click a block in the view or a row in the table.");
+        ui.horizontal(|ui| {
+            ui.label("A adds a block at the point under the cursor, type");
+            let current = app.panels.new_block_type(&app.session).unwrap_or_default();
+            egui::ComboBox::from_id_salt("new block type").selected_text(&current).show_ui(ui, |ui| {
+                for t in app.session.type_names() {
+                    if ui.selectable_label(t == current, &t).clicked() {
+                        app.panels.new_type = Some(t);
+                    }
+                }
+            });
+        });
         return;
     };
     ui.heading(format!("Block {}", b.id));

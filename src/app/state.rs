@@ -100,6 +100,11 @@ impl Session {
         }
     }
 
+    /// Number of points open.
+    pub fn points_len(&self) -> usize {
+        self.scene.as_ref().map_or(0, |s| s.len())
+    }
+
     /// The catalog's type names (empty without a catalog).
     pub fn type_names(&self) -> Vec<String> {
         self.catalog.as_ref().map(|c| c.blocks.iter().map(|b| b.name.clone()).collect()).unwrap_or_default()
