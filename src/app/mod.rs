@@ -13,6 +13,7 @@ pub mod export;
 pub mod headless;
 pub mod jobs;
 pub mod panels;
+pub mod recent;
 pub mod state;
 pub mod viewport;
 
@@ -96,6 +97,8 @@ pub struct App {
     pub autosave: Option<autosave::Autosave>,
     /// A session left by a crash, offered for recovery.
     pub recovery: Option<SessionFile>,
+    /// Recently opened files (the window keeps them; headless runs do not).
+    pub recent: recent::Recent,
     ctx: Option<egui::Context>,
 }
 
@@ -123,6 +126,7 @@ impl App {
             pending: VecDeque::new(),
             autosave: None,
             recovery: None,
+            recent: recent::Recent::default(),
             ctx: None,
         }
     }
@@ -182,6 +186,7 @@ impl App {
     fn take_output(&mut self, out: JobOutput) {
         match out {
             JobOutput::Clouds { inputs, scene, sources } => {
+                self.remember(recent::Entry::clouds(&inputs));
                 for (i, s) in inputs.iter().zip(&sources) {
                     if *s != crate::cloud::SensorSource::Given {
                         self.session.log(Level::Info, format!("{}: sensor {:?} ({s:?})", i.path.display(), i.sensor));
@@ -190,7 +195,10 @@ impl App {
                 self.session.set_scene(inputs, scene);
             }
             JobOutput::Catalog(c) => self.session.set_catalog(c),
-            JobOutput::Plan(p, path) => self.session.set_plan(p, Some(path)),
+            JobOutput::Plan(p, path) => {
+                self.remember(recent::Entry::Plan { path: path.clone() });
+                self.session.set_plan(p, Some(path));
+            }
             JobOutput::Pipeline(out) => {
                 self.session.log(
                     Level::Info,
@@ -200,6 +208,12 @@ impl App {
                     self.session.set_plan(plan, None);
                 }
             }
+        }
+    }
+
+    fn remember(&mut self, e: recent::Entry) {
+        if let Err(err) = self.recent.push(e) {
+            self.session.log(Level::Warn, format!("recent files not saved: {err}"));
         }
     }
 
@@ -219,7 +233,10 @@ impl App {
             Command::OpenCatalog(p) => self.queue_job("open catalog", Box::new(move |r| jobs::open_catalog(p, r))),
             Command::OpenPlan(p) => self.queue_job("open plan", Box::new(move |r| jobs::open_plan(p, r))),
             Command::OpenSession(p) => match SessionFile::read(&p) {
-                Ok(f) => self.restore(f),
+                Ok(f) => {
+                    self.remember(recent::Entry::Session { path: p.clone() });
+                    self.restore(f);
+                }
                 Err(e) => s.log(Level::Error, format!("{e:#}")),
             },
             Command::SaveSession(p) => match s.to_file().write(&p) {
@@ -551,6 +568,7 @@ pub fn run_window(open: OpenOptions, script: Option<WindowScript>) -> anyhow::Re
                     Some(Err(e)) => app.session.log(Level::Warn, format!("autosave not readable: {e:#}")),
                     None => {}
                 }
+                app.recent = recent::Recent::load(path.with_file_name("recent.json"));
                 app.autosave = Some(autosave::Autosave::new(path));
             }
             app.open(&open);

@@ -202,6 +202,22 @@ fn file_menu_ui(app: &mut App, ui: &mut egui::Ui) {
     if ui.button("Open sample").clicked() {
         app.open_sample();
     }
+    ui.menu_button("Recent", |ui| {
+        if app.recent.entries.is_empty() {
+            ui.label("nothing yet");
+        }
+        for e in app.recent.entries.clone() {
+            if ui.button(e.label()).clicked() {
+                app.commands.push(match e {
+                    super::recent::Entry::Clouds { paths } => {
+                        Command::OpenClouds(paths.into_iter().map(|path| Input { path, sensor: None }).collect())
+                    }
+                    super::recent::Entry::Plan { path } => Command::OpenPlan(path),
+                    super::recent::Entry::Session { path } => Command::OpenSession(path),
+                });
+            }
+        }
+    });
     ui.separator();
     if ui.button("Open session…").clicked()
         && let Some(p) = pick_files("Open session", &[("Session", &["json"])]).into_iter().next()
