@@ -8,6 +8,8 @@ pub mod convert;
 pub mod detect;
 pub mod eval;
 pub mod fit;
+#[cfg(feature = "gui")]
+pub mod gui;
 pub mod info;
 pub mod render;
 pub mod synth;

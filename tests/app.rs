@@ -1,0 +1,319 @@
+//! The app driven headless: the real UI code on egui_kittest's wgpu renderer (software
+//! Vulkan on CI). Rendering must work: a missing adapter fails these tests with a message.
+#![cfg(feature = "gui")]
+
+use blockscan::app::headless::{read_script, run, Action, Headless, HeadlessOptions};
+use blockscan::app::{Command, OpenOptions};
+use blockscan::cloud::Input;
+use blockscan::plan::{read_plan, Status};
+use egui_kittest::kittest::Queryable;
+use std::path::{Path, PathBuf};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Points of the bundled sample (both files).
+fn sample_points() -> usize {
+    let a = root().join("assets/samples");
+    let inputs = [a.join("sample_uav.ply"), a.join("sample_mbes.xyz")].map(|path| Input { path, sensor: None });
+    blockscan::cloud::Scene::read(&inputs).expect("sample").0.len()
+}
+
+fn truth() -> blockscan::plan::Plan {
+    read_plan(&root().join("assets/samples/sample_truth.json")).expect("truth plan")
+}
+
+/// Runs the headless mode (the code behind `blockscan gui --headless`) on the sample with a
+/// script; returns (errors the session logged, report). In-process, so it does not depend on
+/// the binary.
+fn headless(dir: &Path, script: &str, extra: &[(&str, &Path)]) -> (usize, serde_json::Value) {
+    let script_path = dir.join("script.json");
+    std::fs::write(&script_path, script).unwrap();
+    let a = root().join("assets");
+    let report = dir.join("report.json");
+    let mut o = HeadlessOptions {
+        open: OpenOptions {
+            clouds: vec![
+                Input { path: a.join("samples/sample_uav.ply"), sensor: None },
+                Input { path: a.join("samples/sample_mbes.xyz"), sensor: None },
+            ],
+            catalog: Some(a.join("blocks/catalog.toml")),
+            plan: Some(a.join("samples/sample_truth.json")),
+            session: None,
+            sample_if_empty: false,
+        },
+        actions: read_script(&script_path).expect("script parses"),
+        report: Some(report.clone()),
+        size: [1280.0, 800.0],
+        ..Default::default()
+    };
+    for (flag, path) in extra {
+        let p = Some(path.to_path_buf());
+        match *flag {
+            "export" => o.export = p,
+            "screenshot" => o.screenshot = p,
+            "autosave" => o.autosave = p,
+            other => panic!("unknown option {other}"),
+        }
+    }
+    let errors = run(o).unwrap_or_else(|e| panic!("headless run failed: {e:#}"));
+    let report = std::fs::read_to_string(&report).expect("report written");
+    (errors, serde_json::from_str(&report).unwrap())
+}
+
+/// Share of pixels in the viewport region that differ from its background colour.
+fn drawn_share(png: &Path) -> f64 {
+    let img = image::open(png).expect("screenshot is a PNG").to_rgba8();
+    let (w, h) = img.dimensions();
+    // The viewport is the middle of the window, between the table and the inspector.
+    let (x0, x1, y0, y1) = (w * 45 / 100, w * 70 / 100, h * 20 / 100, h * 70 / 100);
+    let bg = [28u8, 31, 36]; // renderer::BACKGROUND in display values
+    let mut drawn = 0usize;
+    let mut total = 0usize;
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let p = img.get_pixel(x, y).0;
+            total += 1;
+            if (0..3).any(|k| (p[k] as i32 - bg[k] as i32).abs() > 12) {
+                drawn += 1;
+            }
+        }
+    }
+    drawn as f64 / total.max(1) as f64
+}
+
+#[test]
+fn edit_undo_redo_export_and_screenshot() {
+    let dir = tempfile::tempdir().unwrap();
+    let export = dir.path().join("plan.json");
+    let shot = dir.path().join("shot.png");
+    let script = r#"[
+        {"action": "select", "id": 7},
+        {"action": "set_type", "type": "TP4"},
+        {"action": "move", "by": [0.5, 0.0, 0.25]},
+        {"action": "rotate", "axis": "z", "deg": 30},
+        {"action": "undo"},
+        {"action": "undo"},
+        {"action": "redo"},
+        {"action": "delete", "id": 3},
+        {"action": "undo"}
+    ]"#;
+    let (errors, report) = headless(dir.path(), script, &[("export", &export), ("screenshot", &shot)]);
+    assert_eq!(errors, 0, "{report}");
+    assert_eq!(report["errors"], serde_json::json!([]), "{report}");
+    assert!(report["adapter"].as_str().is_some_and(|a| !a.is_empty()));
+
+    let truth = truth();
+    let plan = read_plan(&export).expect("exported plan reads back");
+    assert_eq!(plan.blocks.len(), truth.blocks.len(), "delete was undone");
+    let (before, after) = (truth.block(7).unwrap(), plan.block(7).unwrap());
+    assert_eq!(before.type_name, "TP8");
+    assert_eq!(after.type_name, "TP4");
+    assert_eq!(after.status, Status::Edited);
+    // The move was redone, the rotation undone.
+    let d = [0.5, 0.0, 0.25];
+    for (k, dk) in d.iter().enumerate() {
+        assert!((after.position[k] - before.position[k] - dk).abs() < 1e-9, "axis {k}");
+    }
+    for (r, s) in after.rotation.iter().zip(&before.rotation) {
+        for (a, b) in r.iter().zip(s) {
+            assert!((a - b).abs() < 1e-9, "rotation should be back to the truth after undo");
+        }
+    }
+    for (a, b) in plan.blocks.iter().zip(&truth.blocks) {
+        if a.id != 7 {
+            assert_eq!(a, b, "block {} should be untouched", a.id);
+        }
+    }
+    // The delete cleared the redo stack (the undone rotation); undoing it left only the delete to redo.
+    assert_eq!(report["redo"], serde_json::json!(["delete block 3"]));
+
+    let share = drawn_share(&shot);
+    assert!(share > 0.2, "the viewport looks empty: only {:.1}% of its pixels drawn", share * 100.0);
+}
+
+#[test]
+fn a_corrupt_file_shows_an_error_and_keeps_the_session() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("broken.ply");
+    std::fs::write(&bad, b"ply\nformat binary_little_endian 1.0\nelement vertex 1000\nproperty double x\nend_header\n\x01\x02").unwrap();
+    let export = dir.path().join("plan.json");
+    let script = format!(
+        r#"[{{"action": "select", "id": 2}}, {{"action": "set_type", "type": "TP4"}},
+            {{"action": "open", "files": [{:?}]}}, {{"action": "open_plan", "path": {:?}}}]"#,
+        bad.display().to_string(),
+        bad.display().to_string()
+    );
+    let (errors, report) = headless(dir.path(), &script, &[("export", &export)]);
+    assert_eq!(errors, 2, "both failed opens are errors of the run");
+    let errors = report["errors"].as_array().unwrap();
+    assert_eq!(errors.len(), 2, "{report}");
+    assert!(errors.iter().all(|e| e.as_str().unwrap().contains("broken.ply")), "errors name the file: {report}");
+    // The session survived: the sample clouds, all blocks and the earlier edit are still there.
+    assert_eq!(report["points"], sample_points());
+    assert_eq!(report["blocks"], 30);
+    assert_eq!(report["undo"], serde_json::json!(["set type of block 2 to TP4"]));
+    let plan = read_plan(&export).unwrap();
+    assert_eq!(plan.block(2).unwrap().type_name, "TP4");
+}
+
+fn sample_app() -> Headless {
+    let mut h = Headless::new([1280.0, 800.0], None)
+        .unwrap_or_else(|e| panic!("headless rendering is not available here: {e:#}"));
+    h.app().open_sample();
+    h.settle().unwrap();
+    h
+}
+
+#[test]
+fn clicking_a_row_selects_and_the_edit_menu_undoes() {
+    let mut h = sample_app();
+    assert_eq!(h.app().session.plan.blocks.len(), 30);
+    // The table's id cell of block 12.
+    h.harness.get_by_label("12").click();
+    h.settle().unwrap();
+    assert_eq!(h.app().session.selection, Some(12));
+    h.harness.get_by_label("Delete").click();
+    h.settle().unwrap();
+    assert!(h.app().session.plan.block(12).is_none());
+    h.harness.get_by_label("Edit").click();
+    h.settle().unwrap();
+    h.harness.get_by_label_contains("Undo delete block 12").click();
+    h.settle().unwrap();
+    assert!(h.app().session.plan.block(12).is_some());
+    // Keyboard: Ctrl+Shift+Z redoes.
+    h.harness.key_press_modifiers(egui::Modifiers::COMMAND | egui::Modifiers::SHIFT, egui::Key::Z);
+    h.settle().unwrap();
+    assert!(h.app().session.plan.block(12).is_none());
+}
+
+#[test]
+fn the_pipeline_runs_from_the_menu_and_reports_what_it_did() {
+    let mut h = sample_app();
+    h.harness.get_by_label("Pipeline").click();
+    h.settle().unwrap();
+    h.harness.get_by_label("Run pipeline").click();
+    h.settle().unwrap();
+    let log: Vec<String> = h.app().session.log.iter().map(|l| l.text.clone()).collect();
+    assert!(log.iter().any(|l| l.contains("points/m²")), "{log:#?}");
+    assert!(log.iter().any(|l| l.starts_with("pipeline finished")), "{log:#?}");
+    // No stage invents blocks: the plan is the one opened.
+    assert_eq!(h.app().session.plan.blocks.len(), 30);
+}
+
+#[test]
+fn exports_csv_labelled_cloud_and_meshes() {
+    let mut h = sample_app();
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["p.csv", "labelled.ply", "blocks.obj"] {
+        h.apply(&Action::Export { path: dir.path().join(name) }).unwrap();
+    }
+    assert!(h.app().session.last_error().is_none(), "{:?}", h.app().session.last_error());
+    let csv = blockscan::plan::read_plan_csv(&dir.path().join("p.csv")).unwrap();
+    assert_eq!(csv.blocks.len(), 30);
+    let (cloud, _) = blockscan::cloud::read_ply(&dir.path().join("labelled.ply"), None).unwrap();
+    assert_eq!(cloud.len(), sample_points());
+    let instance = cloud.field("instance").expect("instance field");
+    let labelled = (0..cloud.len()).filter(|&i| instance.values.get_f64(i).is_some_and(|v| v >= 0.0)).count();
+    // The sample's labels say 42299 points lie on blocks; labelling by the truth poses finds about those.
+    assert!((35_000..50_000).contains(&labelled), "{labelled} points labelled");
+    let obj = std::fs::read_to_string(dir.path().join("blocks.obj")).unwrap();
+    assert_eq!(obj.lines().filter(|l| l.starts_with("o block_")).count(), 30);
+    let _ = h.command(Command::Fit);
+}
+
+#[test]
+fn an_autosaved_session_is_offered_for_recovery() {
+    let dir = tempfile::tempdir().unwrap();
+    let autosave = dir.path().join("state/autosave.json");
+    // A run that edits and never exits cleanly (headless runs leave the file, like a crash).
+    let (errors, _) = headless(
+        dir.path(),
+        r#"[{"action": "delete", "id": 4}, {"action": "move", "id": 5, "by": [0, 0, 1]}]"#,
+        &[("autosave", &autosave)],
+    );
+    assert_eq!(errors, 0);
+    assert!(autosave.is_file(), "the edits were autosaved");
+    // The next start offers the recovery; accepting it brings the edits and their history back.
+    let (errors, report) = headless(dir.path(), r#"[{"action": "click", "label": "Recover"}]"#, &[("autosave", &autosave)]);
+    assert_eq!(errors, 0, "{report}");
+    assert_eq!(report["blocks"], 29);
+    assert_eq!(report["undo"], serde_json::json!(["delete block 4", "move block 5 by (0.000, 0.000, 1.000) m"]));
+}
+
+#[test]
+fn clicking_a_block_in_the_view_selects_it_and_the_gizmo_moves_it() {
+    let mut h = sample_app();
+    h.command(Command::View(blockscan::app::viewport::camera::Preset::Top)).unwrap();
+    // Click the centre of the highest block's posed mesh (its origin is the volume centroid;
+    // nothing lies above it in the top view).
+    let s = &h.harness.state().session;
+    let top = s.plan.blocks.iter().max_by(|a, b| a.position[2].total_cmp(&b.position[2])).unwrap().id;
+    let centre = s.plan.block(top).unwrap().position_vec();
+    let at = h.harness.state().viewport.survey_to_screen(s, centre).expect("block in view");
+    h.harness.hover_at(at);
+    h.harness.step();
+    h.harness.drag_at(at);
+    h.harness.step();
+    h.harness.drop_at(at);
+    h.settle().unwrap();
+    assert_eq!(h.app().session.selection, Some(top), "clicked at {at:?}");
+
+    // Drag the x arrow's tip 60 points along the screen x axis.
+    let before = h.app().session.plan.block(top).unwrap().clone();
+    let len = h.app().viewport.camera.distance as f64 * 0.12;
+    let s = &h.harness.state().session;
+    let tip = h.harness.state().viewport.survey_to_screen(s, centre + glam::DVec3::X * len).unwrap();
+    h.harness.hover_at(tip);
+    h.harness.step();
+    h.harness.drag_at(tip);
+    h.harness.step();
+    for k in 1..=6 {
+        h.harness.hover_at(tip + egui::vec2(10.0 * k as f32, 0.0));
+        h.harness.step();
+    }
+    h.harness.drop_at(tip + egui::vec2(60.0, 0.0));
+    h.settle().unwrap();
+    let after = h.app().session.plan.block(top).unwrap().clone();
+    let undo: Vec<String> = h.app().session.history.undo.iter().map(|e| e.label.clone()).collect();
+    assert_eq!(undo.len(), 1, "one edit per drag: {undo:?}");
+    let dx = after.position[0] - before.position[0];
+    assert!(dx > 0.1, "moved along +x by {dx}");
+    assert_eq!((after.position[1], after.position[2]), (before.position[1], before.position[2]));
+    h.command(Command::Undo).unwrap();
+    assert_eq!(h.app().session.plan.block(top).unwrap(), &before);
+}
+
+#[test]
+fn a_missed_block_is_added_at_the_point_under_the_cursor_and_sessions_reopen() {
+    let mut h = sample_app();
+    h.command(Command::View(blockscan::app::viewport::camera::Preset::Top)).unwrap();
+    let rect = h.app().viewport.last_rect.expect("viewport drawn");
+    h.harness.hover_at(rect.center());
+    h.settle().unwrap();
+    let p = h.app().viewport.hovered_point.expect("a point under the cursor");
+    // The readout is in survey coordinates.
+    assert!(p.x > 531_000.0 && p.y > 3_912_000.0, "{p}");
+    h.harness.key_press(egui::Key::A);
+    h.settle().unwrap();
+    let s = &h.app().session;
+    assert_eq!(s.plan.blocks.len(), 31);
+    let added = s.plan.block(31).expect("new id 31");
+    assert_eq!(added.status, Status::Added);
+    assert_eq!(added.type_name, "TP2", "the catalog's first type");
+    assert_eq!(added.position_vec(), p);
+    assert_eq!(s.selection, Some(31));
+
+    // Save the session, reopen it in a fresh app: plan and undo history come back.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("review.session.json");
+    h.command(Command::SaveSession(path.clone())).unwrap();
+    let mut h2 = Headless::new([1280.0, 800.0], None).unwrap();
+    h2.command(Command::OpenSession(path)).unwrap();
+    let s2 = &h2.app().session;
+    assert_eq!(s2.plan.blocks.len(), 31);
+    assert_eq!(s2.points_len(), sample_points());
+    h2.command(Command::Undo).unwrap();
+    assert_eq!(h2.app().session.plan.blocks.len(), 30);
+}
