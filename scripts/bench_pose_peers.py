@@ -274,10 +274,17 @@ def main():
             truth = json.load(f)
         ids = sorted(i for i in set(inst.tolist()) if i >= 0)
         all_segments = len(ids)
-        if args.max_segments:
-            ids = ids[: args.max_segments]
         segs = {i: xyz[inst == i] for i in ids}
         tblocks = {b["id"]: b for b in truth["blocks"]}
+        # Only blocks that count (enough of the surface covered) are given to the peers.
+        def counted(i):
+            tb = tblocks.get(i)
+            if tb is None or tb["type"] not in all_models:
+                return False
+            return coverage(all_models[tb["type"]], np.array(tb["rotation"]), np.array(tb["position"]), segs[i]) >= args.min_visible
+        ids = [i for i in ids if counted(i)]
+        if args.max_segments:
+            ids = ids[: args.max_segments]
 
         predicted = {m: {} for m in methods}
         if "blockscan" in methods:
@@ -332,8 +339,6 @@ def main():
             tm = all_models[tb["type"]]
             rt = np.array(tb["rotation"])
             tt = np.array(tb["position"])
-            if coverage(tm, rt, tt, segs[i]) < args.min_visible:
-                continue
             for m in methods:
                 p = predicted[m].get(i)
                 if p is None:

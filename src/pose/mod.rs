@@ -11,6 +11,13 @@
 //! 3. [`classify`]: the type with the best score wins; the pose is exported canonical
 //!    (`SymmetryGroup::canonical`), so the same block always gives the same rotation.
 //!
+//! Tuning (measured with `blockscan bench fit --scene` on `blockscan synth` scenes, TP4 + TP8,
+//! truth segments): a distance step of 0.05 × diameter (the literature's start) and 0.065 give
+//! the same accuracy on blocks with ≥ 30 % of their surface seen (100 % correct, UAV and MBES)
+//! and within one block on all blocks, while 0.065 casts 3× fewer votes; 0.08 loses ~3 points
+//! of correct detections on heavily occluded blocks. 15, 25 or 40 voting references per
+//! segment and type changed nothing on ≥ 30 % blocks; 25 is kept for margin on partial views.
+//!
 //! Frames: the segment's points come in some frame ("world": for the CLI, relative to the
 //! scene origin); internally they are taken relative to their centroid (f64) to keep f32
 //! precise. Results are `world_from_block`. Determinism: the only random choice (which
