@@ -19,8 +19,16 @@ enum Command {
     Convert(cli::convert::ConvertArgs),
     /// Block catalog: generate the parametric catalog, describe a catalog.
     Blocks(cli::blocks::BlocksArgs),
+    /// The whole job: segmentation, pose and type of every block, as a plan.
+    Detect(cli::detect::DetectArgs),
     /// Synthetic breakwater scenes: physics stacking, UAV/MBES simulation, truth plans.
     Synth(cli::synth::SynthArgs),
+    /// Train the segmentation network on synthetic scenes.
+    #[cfg(feature = "learn")]
+    Train(cli::train::TrainArgs),
+    /// Instance segmentation of clouds with a trained model.
+    #[cfg(feature = "learn")]
+    Segment(cli::segment::SegmentArgs),
     /// Picture of clouds (top or oblique view) as PNG, without a display.
     Render(cli::render::RenderArgs),
     /// Compare a plan with a truth plan: segmentation, pose, detection, type metrics.
@@ -37,8 +45,13 @@ fn main() -> std::process::ExitCode {
         Command::Info(a) => cli::info::run(a),
         Command::Convert(a) => cli::convert::run(a),
         Command::Blocks(a) => cli::blocks::run(a),
+        Command::Detect(a) => cli::detect::run(a),
         Command::Synth(a) => cli::synth::run(a),
         Command::Render(a) => cli::render::run(a),
+        #[cfg(feature = "learn")]
+        Command::Train(a) => cli::train::run(a),
+        #[cfg(feature = "learn")]
+        Command::Segment(a) => cli::segment::run(a),
         Command::Eval(a) => cli::eval::run(a),
         Command::Fit(a) => cli::fit::run(a),
         Command::Bench(a) => cli::bench::run(a),

@@ -5,11 +5,16 @@ pub mod bench;
 pub mod bench_synth;
 pub mod blocks;
 pub mod convert;
+pub mod detect;
 pub mod eval;
 pub mod fit;
 pub mod info;
 pub mod render;
 pub mod synth;
+#[cfg(feature = "learn")]
+pub mod segment;
+#[cfg(feature = "learn")]
+pub mod train;
 
 use crate::cloud::{Input, Sensor};
 use std::path::PathBuf;

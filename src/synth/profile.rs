@@ -74,9 +74,9 @@ pub struct MbesProfile {
     /// Tilt of the head towards the breakwater (+y) from the vertical (degrees), so that
     /// the swath reaches up the slope towards the water line, as breakwater surveys do.
     pub head_tilt_deg: f64,
-    /// Beam width (degrees): each sounding is the mean range over its footprint.
+    /// Beam width (degrees): each sounding is the centroid of the returns in its footprint.
     pub beam_width_deg: f64,
-    /// Sub-rays averaged per sounding to model the footprint.
+    /// Rays per sounding whose returns are averaged to model the footprint.
     pub footprint_rays: u32,
     /// Transducer depth below the water level (m).
     pub draft_m: f64,
@@ -100,12 +100,12 @@ impl Default for MbesProfile {
             outlier_range_m: 0.5,
             swath_half_angle_deg: 60.0,
             head_tilt_deg: 25.0,
-            beam_width_deg: 1.0,
+            beam_width_deg: 0.5,
             footprint_rays: 3,
             draft_m: 0.5,
             min_track_depth_m: 2.0,
-            track_spacing_m: 3.0,
-            tracks: 2,
+            track_spacing_m: 4.0,
+            tracks: 3,
             oversample: 2.0,
         }
     }
@@ -134,12 +134,12 @@ pub struct SensorProfile {
 #[derive(Debug, thiserror::Error)]
 pub enum ProfileError {
     /// Unreadable file.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: String,
         /// Why.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// Bad TOML or an unknown key.
     #[error("{path}: {message}")]
@@ -163,7 +163,7 @@ impl SensorProfile {
     /// Reads a profile file; keys left out keep their defaults.
     pub fn read(path: &Path) -> Result<SensorProfile, ProfileError> {
         let text = std::fs::read_to_string(path)
-            .map_err(|source| ProfileError::Io { path: path.display().to_string(), source })?;
+            .map_err(|cause| ProfileError::Io { path: path.display().to_string(), cause })?;
         let profile: SensorProfile = toml::from_str(&text)
             .map_err(|e| ProfileError::Parse { path: path.display().to_string(), message: e.to_string() })?;
         profile
@@ -236,12 +236,82 @@ impl SensorProfile {
         Ok(())
     }
 
-    /// The profile as TOML, with the defaults' documentation as comments.
+    /// The profile as TOML, every key with its meaning and unit as a comment.
     pub fn to_toml(&self) -> String {
         let body = toml::to_string_pretty(self).unwrap_or_default();
-        format!(
-            "# blockscan sensor profile. Units: metres, degrees, points per m² of occupied plan area.\n\
-             # Keys left out keep their defaults; see `blockscan synth --help`.\n{body}"
-        )
+        let mut out = String::from(
+            "# blockscan sensor profile (`blockscan synth --profile FILE`). Keys left out keep the\n\
+             # defaults shown here (`blockscan synth --print-profile`). Densities are points per m² of\n\
+             # occupied plan area (1 m cells), as `blockscan info` reports them.\n",
+        );
+        let mut section = "";
+        for line in body.lines() {
+            if let Some(name) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+                section = if name == "uav" { "uav" } else { "mbes" };
+                out.push_str(&format!("\n{line}  # {}\n", if section == "uav" { "UAV photogrammetry (above the water level)" } else { "multibeam echo-sounder (below the water level)" }));
+                continue;
+            }
+            let key = line.split('=').next().unwrap_or("").trim();
+            match KEY_DOCS.iter().find(|(sec, k, _)| *k == key && (sec.is_empty() || *sec == section)) {
+                Some((_, _, doc)) if !key.is_empty() => out.push_str(&format!("{line:<32} # {doc}\n")),
+                _ if line.trim().is_empty() => {}
+                _ => {
+                    out.push_str(line);
+                    out.push('\n');
+                }
+            }
+        }
+        out
+    }
+}
+
+/// One-line meaning and unit of every profile key, for [`SensorProfile::to_toml`].
+const KEY_DOCS: &[(&str, &str, &str)] = &[
+    ("", "water_level_m", "water level, scene z (m)"),
+    ("uav", "density_per_m2", "target mean density (points/m²)"),
+    ("uav", "noise_sigma_m", "σ of the isotropic Gaussian noise (m)"),
+    ("uav", "outlier_fraction", "share of mismatched points"),
+    ("uav", "outlier_range_m", "largest mismatch along the viewing ray (m)"),
+    ("uav", "altitude_m", "flying height above the water level (m)"),
+    ("uav", "nadir_grid", "nadir stations per plan axis (grid)"),
+    ("uav", "oblique_stations", "oblique stations on a ring"),
+    ("uav", "oblique_tilt_deg", "tilt of the oblique views from the vertical (°)"),
+    ("uav", "min_view_elevation_deg", "smallest angle between a view ray and the surface (°)"),
+    ("uav", "min_views", "stations that must see a point"),
+    ("uav", "oversample", "rays cast per kept point before thinning"),
+    ("mbes", "density_per_m2", "target mean density (points/m²)"),
+    ("mbes", "noise_sigma_m", "σ of the noise at the surface (m)"),
+    ("mbes", "noise_per_depth", "growth of σ per metre of depth (m/m)"),
+    ("mbes", "outlier_fraction", "share of spikes"),
+    ("mbes", "outlier_range_m", "largest spike along the beam (m)"),
+    ("mbes", "swath_half_angle_deg", "half opening of the swath about the head axis (°)"),
+    ("mbes", "head_tilt_deg", "head tilt towards the breakwater (°)"),
+    ("mbes", "beam_width_deg", "beam width (°); soundings average their footprint"),
+    ("mbes", "footprint_rays", "returns averaged per sounding"),
+    ("mbes", "draft_m", "transducer depth below the water level (m)"),
+    ("mbes", "min_track_depth_m", "ship tracks only where the water is this deep (m)"),
+    ("mbes", "track_spacing_m", "spacing of the ship tracks (m)"),
+    ("mbes", "tracks", "number of ship tracks"),
+    ("mbes", "oversample", "soundings cast per kept point before thinning"),
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_profile_is_the_default_and_documents_every_key() {
+        let text = SensorProfile::default().to_toml();
+        let parsed: SensorProfile = toml::from_str(&text).expect("parses");
+        assert_eq!(parsed, SensorProfile::default());
+        for line in text.lines().filter(|l| l.contains('=') && !l.starts_with('#')) {
+            assert!(line.contains('#'), "undocumented: {line}");
+        }
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/profiles/default.toml");
+        if std::env::var_os("BLOCKSCAN_BLESS").is_some() {
+            std::fs::write(path, &text).expect("bless");
+        }
+        let shipped = std::fs::read_to_string(path).expect("assets/profiles/default.toml");
+        assert_eq!(shipped, text, "regenerate with BLOCKSCAN_BLESS=1 cargo test --lib profile");
     }
 }
