@@ -58,7 +58,15 @@ pub fn run(args: SegmentArgs) -> Result<()> {
     let seg = segmenter.segment(&points, &sensor, args.seed, &|f| bar.set_position((f * 1000.0) as u64), &cancel)?;
     bar.finish_and_clear();
     let secs = t.elapsed().as_secs_f64();
-    println!("{} points, {} tiles → {} instances in {secs:.2} s", points.len(), seg.tiles, seg.instances);
+    println!(
+        "{} points, {} tiles → {} centres → {} instances in {secs:.2} s (highest centre score {:.2}, {:.0} % block points)",
+        points.len(),
+        seg.tiles,
+        seg.centres,
+        seg.instances,
+        seg.max_score,
+        100.0 * seg.block_share
+    );
     if has_truth {
         let r = evaluate_segmentation(&truth, &seg.labels)?;
         println!(

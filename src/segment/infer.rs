@@ -37,6 +37,12 @@ pub struct Segmentation {
     pub instances: usize,
     /// Tiles run.
     pub tiles: usize,
+    /// Highest centre score seen (diagnostic: centres need more than the threshold).
+    pub max_score: f32,
+    /// Share of sampled points the network called block points.
+    pub block_share: f32,
+    /// Centre candidates found over all tiles (before merging).
+    pub centres: usize,
 }
 
 /// Minimum points of a kept instance.
@@ -75,6 +81,7 @@ impl Segmenter {
         };
         // Candidate instances: (owner score = points, global point indices).
         let mut candidates: Vec<Vec<u32>> = Vec::new();
+        let (mut max_score, mut block_points, mut sampled, mut centre_count) = (0.0f32, 0usize, 0usize, 0usize);
         for (t, square) in tiles.iter().enumerate() {
             let tile = &square.points;
             if cancel.load(Ordering::Relaxed) {
@@ -100,6 +107,10 @@ impl Segmenter {
             }
             let o = TileOutputs { local: &sample.local, score: &score, block: &block, embedding: &emb, dim: c.embed_dim };
             let (labels, centres) = cluster(&o, &params);
+            max_score = score.iter().copied().fold(max_score, f32::max);
+            block_points += block.iter().filter(|&&b| b > 0.5).count();
+            sampled += n;
+            centre_count += centres.len();
             let owned: Vec<bool> =
                 centres.iter().map(|&ci| square.core_contains(points[sample.source[ci] as usize], 0.5 * overlap)).collect();
             // Carry labels to every point of the tile: nearest sampled point.
@@ -134,7 +145,14 @@ impl Segmenter {
             }
             next += 1;
         }
-        Ok(Segmentation { labels, instances: (next - 1) as usize, tiles: tiles.len() })
+        Ok(Segmentation {
+            labels,
+            instances: (next - 1) as usize,
+            tiles: tiles.len(),
+            max_score,
+            block_share: block_points as f32 / sampled.max(1) as f32,
+            centres: centre_count,
+        })
     }
 
     /// The model's parameters, for reporting.

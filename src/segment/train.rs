@@ -11,7 +11,6 @@ use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Int, Tensor, TensorData};
-use glam::Vec3;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -110,15 +109,29 @@ fn batch_inputs(tiles: &[&TrainTile], config: &SegmentConfig, rng: Option<&mut C
     )
 }
 
-/// Validation precision and recall over tiles (instances of ≥ 20 sampled points).
-pub fn validate(model: &SegmentNet, tiles: &[TrainTile], config: &SegmentConfig, device: &Device) -> (f64, f64) {
-    let (mut tp, mut np, mut nt) = (0, 0, 0);
-    let params = ClusterParams {
-        centre_threshold: config.centre_threshold,
-        nms_radius: config.nms_radius_h as f32,
-        join_radius: config.join_radius_h as f32,
-        join_embedding: config.join_embedding,
-    };
+/// Inference thresholds tried by [`validate`]: centre score × NMS radius (× height).
+const CENTRE_THRESHOLDS: [f32; 6] = [0.15, 0.2, 0.3, 0.4, 0.5, 0.6];
+const NMS_RADII: [f64; 3] = [0.4, 0.6, 0.8];
+
+/// Validation figures with the clustering thresholds that gave them.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct Validation {
+    /// Precision at IoU 0.5 over tiles (instances of ≥ 20 sampled points).
+    pub precision: f64,
+    /// Recall likewise.
+    pub recall: f64,
+    /// Centre-score threshold chosen.
+    pub centre_threshold: f32,
+    /// NMS radius chosen (× reference height).
+    pub nms_radius_h: f64,
+}
+
+/// Runs the model on validation tiles and picks the centre threshold and NMS radius with
+/// the best F1 (precision / recall at IoU ≥ 0.5 per tile, instances of ≥ 20 points).
+pub fn validate(model: &SegmentNet, tiles: &[TrainTile], config: &SegmentConfig, device: &Device) -> Validation {
+    let n = config.points_per_tile;
+    let e = config.embed_dim;
+    let mut outputs: Vec<(Vec<f32>, Vec<f32>, Vec<f32>)> = Vec::new();
     for chunk in tiles.chunks(4) {
         let refs: Vec<&TrainTile> = chunk.iter().collect();
         let (x, nbr) = batch_inputs(&refs, config, None, device);
@@ -126,28 +139,42 @@ pub fn validate(model: &SegmentNet, tiles: &[TrainTile], config: &SegmentConfig,
         let score: Vec<f32> = out.score.into_data().try_to_vec::<f32>().unwrap_or_default();
         let block: Vec<f32> = burn::tensor::activation::sigmoid(out.block_logit).into_data().try_to_vec::<f32>().unwrap_or_default();
         let emb: Vec<f32> = out.embedding.into_data().try_to_vec::<f32>().unwrap_or_default();
-        let n = config.points_per_tile;
-        let e = config.embed_dim;
-        for (t, tile) in chunk.iter().enumerate() {
-            if score.len() < (t + 1) * n {
+        for t in 0..chunk.len() {
+            if score.len() < (t + 1) * n || emb.len() < (t + 1) * n * e {
+                outputs.push((vec![0.0; n], vec![0.0; n], vec![0.0; n * e]));
                 continue;
             }
-            let local: Vec<Vec3> = tile.sample.local.clone();
-            let o = TileOutputs {
-                local: &local,
-                score: &score[t * n..(t + 1) * n],
-                block: &block[t * n..(t + 1) * n],
-                embedding: &emb[t * n * e..(t + 1) * n * e],
-                dim: e,
-            };
-            let (labels, _) = cluster(&o, &params);
-            let (a, b, c) = match_instances(&labels, &tile.instance, 20);
-            tp += a;
-            np += b;
-            nt += c;
+            outputs.push((score[t * n..(t + 1) * n].to_vec(), block[t * n..(t + 1) * n].to_vec(), emb[t * n * e..(t + 1) * n * e].to_vec()));
         }
     }
-    (tp as f64 / np.max(1) as f64, tp as f64 / nt.max(1) as f64)
+    let mut best = Validation { centre_threshold: config.centre_threshold, nms_radius_h: config.nms_radius_h, ..Validation::default() };
+    let mut best_f1 = -1.0;
+    for &th in &CENTRE_THRESHOLDS {
+        for &nms in &NMS_RADII {
+            let params = ClusterParams {
+                centre_threshold: th,
+                nms_radius: nms as f32,
+                join_radius: config.join_radius_h as f32,
+                join_embedding: config.join_embedding,
+            };
+            let (mut tp, mut np, mut nt) = (0, 0, 0);
+            for (tile, (score, block, emb)) in tiles.iter().zip(&outputs) {
+                let o = TileOutputs { local: &tile.sample.local, score, block, embedding: emb, dim: e };
+                let (labels, _) = cluster(&o, &params);
+                let (a, b, c) = match_instances(&labels, &tile.instance, 20);
+                tp += a;
+                np += b;
+                nt += c;
+            }
+            let (p, r) = (tp as f64 / np.max(1) as f64, tp as f64 / nt.max(1) as f64);
+            let f1 = if p + r > 0.0 { 2.0 * p * r / (p + r) } else { 0.0 };
+            if f1 > best_f1 {
+                best_f1 = f1;
+                best = Validation { precision: p, recall: r, centre_threshold: th, nms_radius_h: nms };
+            }
+        }
+    }
+    best
 }
 
 /// Trains (or resumes) a model in `out`; `report` gets a line per epoch.
@@ -158,7 +185,7 @@ pub fn train(config: &SegmentConfig, options: &TrainOptions, out: &Path, resume:
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let device = Device::flex().autodiff();
     let plain = Device::flex();
-    let (config, mut state, mut model) = if resume && out.join(STATE_FILE).exists() {
+    let (mut config, mut state, mut model) = if resume && out.join(STATE_FILE).exists() {
         let config: SegmentConfig = serde_json::from_str(&std::fs::read_to_string(out.join(CONFIG_FILE))?)
             .with_context(|| format!("{}: bad config", out.join(CONFIG_FILE).display()))?;
         let state: TrainState = serde_json::from_str(&std::fs::read_to_string(out.join(STATE_FILE))?)
@@ -226,7 +253,15 @@ pub fn train(config: &SegmentConfig, options: &TrainOptions, out: &Path, resume:
             model = optim.step(options.lr, model, grads);
         }
         let b = batches.max(1) as f64;
-        let (p, r) = if val_tiles.is_empty() { (f64::NAN, f64::NAN) } else { validate(&model.valid(), &val_tiles, &config, &plain) };
+        let (p, r) = if val_tiles.is_empty() {
+            (f64::NAN, f64::NAN)
+        } else {
+            // The thresholds that serve the validation scenes best go into the saved config.
+            let v = validate(&model.valid(), &val_tiles, &config, &plain);
+            config.centre_threshold = v.centre_threshold;
+            config.nms_radius_h = v.nms_radius_h;
+            (v.precision, v.recall)
+        };
         let rec = EpochRecord {
             epoch,
             loss: sum / b,
@@ -238,7 +273,7 @@ pub fn train(config: &SegmentConfig, options: &TrainOptions, out: &Path, resume:
             seconds: t.elapsed().as_secs_f64(),
         };
         report(&format!(
-            "epoch {epoch}/{}: loss {:.4} (sim {:.4}, centre {:.4}, ground {:.4}); validation P {:.1} % R {:.1} %; {:.0} s",
+            "epoch {epoch}/{}: loss {:.4} (sim {:.4}, centre {:.4}, ground {:.4}); validation P {:.1} % R {:.1} % (centre score > {}, NMS {} H); {:.0} s",
             options.epochs,
             rec.loss,
             rec.sim,
@@ -246,6 +281,8 @@ pub fn train(config: &SegmentConfig, options: &TrainOptions, out: &Path, resume:
             rec.ground,
             100.0 * p,
             100.0 * r,
+            config.centre_threshold,
+            config.nms_radius_h,
             rec.seconds
         ));
         state.history.push(rec);
@@ -253,6 +290,7 @@ pub fn train(config: &SegmentConfig, options: &TrainOptions, out: &Path, resume:
         let tmp = out.join(format!(".{WEIGHTS_FILE}.tmp"));
         model.clone().save_file(&tmp).map_err(|e| anyhow::anyhow!("saving {}: {e:?}", tmp.display()))?;
         std::fs::rename(&tmp, out.join(WEIGHTS_FILE)).with_context(|| format!("writing {}", out.join(WEIGHTS_FILE).display()))?;
+        crate::fs::write_bytes_atomic(&out.join(CONFIG_FILE), serde_json::to_string_pretty(&config)?.as_bytes())?;
         crate::fs::write_bytes_atomic(&out.join(STATE_FILE), serde_json::to_string_pretty(&state)?.as_bytes())?;
     }
     Ok(state)
