@@ -155,3 +155,28 @@ fn synth_command_reports_bad_arguments() {
     let e = run(&["--origin", "1,2"]);
     assert!(e.contains("--origin"), "{e}");
 }
+
+/// Byte-exact reproduction needs the same floating-point results as the machine that made
+/// the sample (rapier's settling is chaotic), so it is not part of the default run:
+/// `cargo test --test synth -- --ignored` after changing synth, then scripts/make_sample.sh.
+#[test]
+#[ignore = "byte-exact across machines is not guaranteed; run after changing synth"]
+fn the_bundled_sample_is_what_its_command_makes() {
+    // The command of assets/samples/README.md (and scripts/make_sample.sh).
+    let dir = tempfile::tempdir().expect("tmp");
+    let status = Command::new(bin())
+        .args([
+            "synth", "--catalog", "assets/blocks/catalog.toml", "--types", "TP4,TP8", "--blocks", "30", "--toe-z", "-2.5",
+            "--crest-z", "1.0", "--sensor", "both", "--seed", "1", "--split-sensors", "--name", "sample", "--origin",
+            "531250,3912480,0", "--out",
+        ])
+        .arg(dir.path())
+        .status()
+        .expect("run");
+    assert!(status.success());
+    for f in ["sample_uav.ply", "sample_mbes.xyz"] {
+        let made = std::fs::read(dir.path().join(f)).expect("made");
+        let shipped = std::fs::read(Path::new("assets/samples").join(f)).expect("shipped");
+        assert!(made == shipped, "{f} differs from what its command makes: regenerate with scripts/make_sample.sh");
+    }
+}

@@ -7,11 +7,10 @@
 
 use super::profile::MbesProfile;
 use super::scene_mesh::SceneMesh;
-use super::sensor::{Area, SimPoint, gaussian, jitter_direction, occupied_density, rng_for, thin_to_density};
+use super::sensor::{Area, SimPoint, cast_until_dense, gaussian, jitter_direction, thin_to_density};
 use crate::cloud::Sensor;
 use glam::Vec3;
 use rand::Rng;
-use rayon::prelude::*;
 
 /// Track positions across the breakwater (y): the first where the ground is
 /// `min_track_depth_m` deep, the others seawards of it at `track_spacing_m`.
@@ -47,60 +46,41 @@ pub fn simulate(
     let beam_half = 0.5 * (profile.beam_width_deg as f32).to_radians();
     let transducer_z = water_level - profile.draft_m as f32;
     let margin = 2.0;
-    let mut points = Vec::new();
-    let mut soundings = (wanted * area.area() as f64) as usize;
-    for round in 0..4u64 {
-        let chunk = 4096;
-        let chunks = soundings.div_ceil(chunk);
-        let found: Vec<Vec<SimPoint>> = (0..chunks)
-            .into_par_iter()
-            .map(|c| {
-                let mut rng = rng_for(seed, 101 + round, c as u64);
-                let mut out = Vec::new();
-                for _ in 0..chunk {
-                    let ty = track_y[rng.random_range(0..track_y.len())];
-                    let x = rng.random_range(area.min[0] - margin..area.max[0] + margin);
-                    let ship = Vec3::new(x, ty, transducer_z);
-                    // Beams fan out across the track, in the y–z plane.
-                    let a = tilt + rng.random_range(-half..half);
-                    let dir = Vec3::new(0.0, a.sin(), -a.cos());
-                    let Some(centre) = mesh.cast(ship, dir, 200.0) else { continue };
-                    if centre.point.z >= water_level || !area.contains(centre.point) {
-                        continue;
-                    }
-                    // Footprint: the sounding is the centroid of the returns within the beam,
-                    // exact on flat faces, blurred over edges and between blocks.
-                    let mut sum = centre.point;
-                    let mut n = 1.0;
-                    for _ in 1..profile.footprint_rays {
-                        let d = jitter_direction(&mut rng, dir, beam_half);
-                        if let Some(h) = mesh.cast(ship, d, 200.0) {
-                            sum += h.point;
-                            n += 1.0;
-                        }
-                    }
-                    let mut p = sum / n;
-                    let depth = (water_level - centre.point.z) as f64;
-                    if rng.random::<f64>() < profile.outlier_fraction {
-                        let r = profile.outlier_range_m as f32;
-                        p += dir * rng.random_range(-r..r);
-                    }
-                    let sigma = profile.sigma_at_depth(depth) as f32;
-                    p += Vec3::new(gaussian(&mut rng), gaussian(&mut rng), gaussian(&mut rng)) * sigma;
-                    if p.z >= water_level {
-                        continue;
-                    }
-                    out.push(SimPoint { point: p, instance: centre.instance, sensor: Sensor::Mbes });
-                }
-                out
-            })
-            .collect();
-        points.extend(found.into_iter().flatten());
-        let d = occupied_density(&points);
-        if d >= wanted || d <= 0.0 {
-            break;
+    let cast_one = |rng: &mut rand_chacha::ChaCha8Rng| -> Option<SimPoint> {
+        let ty = track_y[rng.random_range(0..track_y.len())];
+        let x = rng.random_range(area.min[0] - margin..area.max[0] + margin);
+        let ship = Vec3::new(x, ty, transducer_z);
+        // Beams fan out across the track, in the y–z plane.
+        let a = tilt + rng.random_range(-half..half);
+        let dir = Vec3::new(0.0, a.sin(), -a.cos());
+        let centre = mesh.cast(ship, dir, 200.0)?;
+        if centre.point.z >= water_level || !area.contains(centre.point) {
+            return None;
         }
-        soundings = ((wanted / d - 1.0).max(0.1) * soundings as f64 * 1.1) as usize;
-    }
+        // Footprint: the sounding is the centroid of the returns within the beam,
+        // exact on flat faces, blurred over edges and between blocks.
+        let mut sum = centre.point;
+        let mut n = 1.0;
+        for _ in 1..profile.footprint_rays {
+            let d = jitter_direction(rng, dir, beam_half);
+            if let Some(h) = mesh.cast(ship, d, 200.0) {
+                sum += h.point;
+                n += 1.0;
+            }
+        }
+        let mut p = sum / n;
+        let depth = (water_level - centre.point.z) as f64;
+        if rng.random::<f64>() < profile.outlier_fraction {
+            let r = profile.outlier_range_m as f32;
+            p += dir * rng.random_range(-r..r);
+        }
+        let sigma = profile.sigma_at_depth(depth) as f32;
+        p += Vec3::new(gaussian(rng), gaussian(rng), gaussian(rng)) * sigma;
+        if p.z >= water_level {
+            return None;
+        }
+        Some(SimPoint { point: p, instance: centre.instance, sensor: Sensor::Mbes })
+    };
+    let points = cast_until_dense(area, wanted, seed, 101, &cast_one);
     thin_to_density(points, target, seed ^ 0x3BE5)
 }

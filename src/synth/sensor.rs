@@ -52,6 +52,40 @@ pub fn rng_for(seed: u64, stream: u64, item: u64) -> ChaCha8Rng {
     r
 }
 
+/// Casts rays in parallel chunks until the occupied 1 m cells hold `wanted` points per m²
+/// on average (at most 4 rounds): `cast_one` makes one measurement or none. The first
+/// round casts `wanted × area` rays, later ones what the shortfall asks for. Chunk `c` of
+/// round `r` draws from stream `stream + r`, item `c`, so the result does not depend on
+/// the scheduling.
+pub fn cast_until_dense(
+    area: &Area,
+    wanted: f64,
+    seed: u64,
+    stream: u64,
+    cast_one: &(dyn Fn(&mut ChaCha8Rng) -> Option<SimPoint> + Sync),
+) -> Vec<SimPoint> {
+    use rayon::prelude::*;
+    let chunk = 4096;
+    let mut points = Vec::new();
+    let mut rays = (wanted * area.area() as f64) as usize;
+    for round in 0..4u64 {
+        let found: Vec<Vec<SimPoint>> = (0..rays.div_ceil(chunk))
+            .into_par_iter()
+            .map(|c| {
+                let mut rng = rng_for(seed, stream + round, c as u64);
+                (0..chunk).filter_map(|_| cast_one(&mut rng)).collect()
+            })
+            .collect();
+        points.extend(found.into_iter().flatten());
+        let d = occupied_density(&points);
+        if d >= wanted || d <= 0.0 {
+            break;
+        }
+        rays = ((wanted / d - 1.0).max(0.1) * rays as f64 * 1.1) as usize;
+    }
+    points
+}
+
 /// Mean points per m² of the occupied 1 m cells (as [`crate::cloud::plan_density`] counts).
 pub fn occupied_density(points: &[SimPoint]) -> f64 {
     let mut cells: HashMap<(i64, i64), usize> = HashMap::new();

@@ -4,11 +4,10 @@
 
 use super::profile::UavProfile;
 use super::scene_mesh::SceneMesh;
-use super::sensor::{Area, SimPoint, gaussian, occupied_density, rng_for, thin_to_density};
+use super::sensor::{Area, SimPoint, cast_until_dense, gaussian, thin_to_density};
 use crate::cloud::Sensor;
 use glam::Vec3;
 use rand::Rng;
-use rayon::prelude::*;
 
 /// Camera stations for an area: `nadir_grid`² looking down, `oblique_stations` on a ring
 /// looking at the area centre from `oblique_tilt_deg` off the vertical.
@@ -47,68 +46,48 @@ pub fn simulate(
     let min_cos = (profile.min_view_elevation_deg as f32).to_radians().sin();
     let target = profile.density_per_m2;
     let wanted = profile.oversample * target;
-    let mut points = Vec::new();
-    // Cast in rounds until the occupied cells are dense enough to thin from.
-    let mut rays = (wanted * area.area() as f64) as usize;
-    for round in 0..4u64 {
-        let chunk = 4096;
-        let chunks = rays.div_ceil(chunk);
-        let found: Vec<Vec<SimPoint>> = (0..chunks)
-            .into_par_iter()
-            .map(|c| {
-                let mut rng = rng_for(seed, 1 + round, c as u64);
-                let mut out = Vec::new();
-                for _ in 0..chunk {
-                    let s = rng.random_range(0..stations.len());
-                    let station = stations[s];
-                    let x = rng.random_range(area.min[0]..area.max[0]);
-                    let y = rng.random_range(area.min[1]..area.max[1]);
-                    let aim = Vec3::new(x, y, aim_z(x, y));
-                    let dir = (aim - station).normalize();
-                    let Some(hit) = mesh.cast(station, dir, 10.0 * profile.altitude_m as f32) else { continue };
-                    if hit.point.z <= water_level || !area.contains(hit.point) {
-                        continue;
-                    }
-                    if hit.normal.dot(-dir) < min_cos {
-                        continue;
-                    }
-                    // Other stations that see the point.
-                    let mut views = 1;
-                    let start = rng.random_range(0..stations.len());
-                    for k in 0..stations.len() {
-                        if views >= profile.min_views {
-                            break;
-                        }
-                        let o = (start + k) % stations.len();
-                        if o == s {
-                            continue;
-                        }
-                        let to = stations[o];
-                        let v = (to - hit.point).normalize();
-                        if hit.normal.dot(v) >= min_cos && mesh.sees(hit.point, hit.normal, to) {
-                            views += 1;
-                        }
-                    }
-                    if views < profile.min_views {
-                        continue;
-                    }
-                    let mut p = hit.point
-                        + Vec3::new(gaussian(&mut rng), gaussian(&mut rng), gaussian(&mut rng)) * profile.noise_sigma_m as f32;
-                    if rng.random::<f64>() < profile.outlier_fraction {
-                        let r = profile.outlier_range_m as f32;
-                        p += dir * rng.random_range(-r..r);
-                    }
-                    out.push(SimPoint { point: p, instance: hit.instance, sensor: Sensor::Uav });
-                }
-                out
-            })
-            .collect();
-        points.extend(found.into_iter().flatten());
-        let d = occupied_density(&points);
-        if d >= wanted || d <= 0.0 {
-            break;
+    let cast_one = |rng: &mut rand_chacha::ChaCha8Rng| -> Option<SimPoint> {
+        let s = rng.random_range(0..stations.len());
+        let station = stations[s];
+        let x = rng.random_range(area.min[0]..area.max[0]);
+        let y = rng.random_range(area.min[1]..area.max[1]);
+        let aim = Vec3::new(x, y, aim_z(x, y));
+        let dir = (aim - station).normalize();
+        let hit = mesh.cast(station, dir, 10.0 * profile.altitude_m as f32)?;
+        if hit.point.z <= water_level || !area.contains(hit.point) {
+            return None;
         }
-        rays = ((wanted / d - 1.0).max(0.1) * rays as f64 * 1.1) as usize;
-    }
+        if hit.normal.dot(-dir) < min_cos {
+            return None;
+        }
+        // Other stations that see the point.
+        let mut views = 1;
+        let start = rng.random_range(0..stations.len());
+        for k in 0..stations.len() {
+            if views >= profile.min_views {
+                break;
+            }
+            let o = (start + k) % stations.len();
+            if o == s {
+                continue;
+            }
+            let to = stations[o];
+            let v = (to - hit.point).normalize();
+            if hit.normal.dot(v) >= min_cos && mesh.sees(hit.point, hit.normal, to) {
+                views += 1;
+            }
+        }
+        if views < profile.min_views {
+            return None;
+        }
+        let mut p = hit.point
+            + Vec3::new(gaussian(rng), gaussian(rng), gaussian(rng)) * profile.noise_sigma_m as f32;
+        if rng.random::<f64>() < profile.outlier_fraction {
+            let r = profile.outlier_range_m as f32;
+            p += dir * rng.random_range(-r..r);
+        }
+        Some(SimPoint { point: p, instance: hit.instance, sensor: Sensor::Uav })
+    };
+    let points = cast_until_dense(area, wanted, seed, 1, &cast_one);
     thin_to_density(points, target, seed ^ 0x7A11)
 }
