@@ -403,7 +403,7 @@ fn inspector_ui(app: &mut App, ui: &mut egui::Ui) {
         ui.heading("No block selected");
         ui.label("Click a block in the view or a row in the table.");
         ui.horizontal(|ui| {
-            ui.label("A adds a block at the point under the cursor, type");
+            ui.label("Add at cursor (A):");
             let current = app.panels.new_block_type(&app.session).unwrap_or_default();
             egui::ComboBox::from_id_salt("new block type").selected_text(&current).show_ui(ui, |ui| {
                 for t in app.session.type_names() {
@@ -559,6 +559,10 @@ fn legend_ui(app: &App, ui: &mut egui::Ui) {
         PointColor::Fitness => {
             gradient(ui, |t| colors::fitness(t as f64), "0", "1");
             swatch(ui, colors::UNLABELLED, "no block");
+        }
+        PointColor::Distance => {
+            ui.label("distance to the nearest posed block surface");
+            gradient(ui, colors::ramp, "0", &format!("≥ {:.0} cm", colors::DISTANCE_RANGE_M * 100.0));
         }
     }
 }

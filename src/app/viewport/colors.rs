@@ -16,12 +16,24 @@ pub enum PointColor {
     Type,
     /// The fitness of the plan block the point belongs to (via `instance`).
     Fitness,
+    /// Distance to the nearest posed block surface (0 to [`DISTANCE_RANGE_M`]).
+    Distance,
 }
+
+/// Distances at or beyond this colour as the end of the ramp (m).
+pub const DISTANCE_RANGE_M: f32 = 0.10;
 
 impl PointColor {
     /// All modes, in menu order.
-    pub const ALL: [PointColor; 6] =
-        [PointColor::Rgb, PointColor::Height, PointColor::Sensor, PointColor::Instance, PointColor::Type, PointColor::Fitness];
+    pub const ALL: [PointColor; 7] = [
+        PointColor::Rgb,
+        PointColor::Height,
+        PointColor::Sensor,
+        PointColor::Instance,
+        PointColor::Type,
+        PointColor::Fitness,
+        PointColor::Distance,
+    ];
 
     /// Name for menus and scripts.
     pub fn name(self) -> &'static str {
@@ -32,6 +44,7 @@ impl PointColor {
             PointColor::Instance => "instance",
             PointColor::Type => "type",
             PointColor::Fitness => "fitness",
+            PointColor::Distance => "distance",
         }
     }
 

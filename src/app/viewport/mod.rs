@@ -116,6 +116,9 @@ pub struct Viewport {
     pub drawn_points: usize,
     /// Where the viewport was in the last frame (points).
     pub last_rect: Option<egui::Rect>,
+    /// The last frame found its point data out of date for the session.
+    stale: bool,
+    prepared: Option<Prepared>,
     generation: u64,
 }
 
@@ -143,6 +146,8 @@ impl Default for Viewport {
             gpu: false,
             drawn_points: 0,
             last_rect: None,
+            stale: false,
+            prepared: None,
             generation: 0,
         }
     }
@@ -207,6 +212,7 @@ impl Viewport {
     fn sync_cloud_inner(&mut self, session: &Session) {
         let scene_gen = session.scene_generation;
         let Some(scene) = session.scene.clone() else {
+            self.stale = false;
             if self.cloud.positions_for != scene_gen {
                 self.cloud = CloudData { positions_for: scene_gen, ..Default::default() };
                 self.cloud.positions.generation = self.next_generation();
@@ -215,17 +221,27 @@ impl Viewport {
             return;
         };
         // Draw order and positions: a seeded shuffle, so that any prefix is an even thinning.
+        use std::sync::mpsc::TryRecvError;
         if let Some((g, rx)) = &self.cloud.pending_positions
-            && let Ok(p) = rx.try_recv()
+            && let Err(TryRecvError::Disconnected) = rx.try_recv().map(|p| {
+                // Sent: take it in below (a second try_recv would find the channel empty).
+                self.prepared = Some(p);
+            })
         {
+            // The thread died (a bug): keep what is drawn rather than retry forever.
             let g = *g;
             self.cloud.pending_positions = None;
-            if g == scene_gen {
-                self.cloud.order = p.order;
-                self.cloud.starts = p.starts;
-                self.cloud.positions = Tagged { generation: self.next_generation(), data: Arc::new(p.positions) };
-                self.cloud.positions_for = g;
-            }
+            self.cloud.positions_for = g;
+        }
+        // A result for an older scene is dropped (a new preparation starts below).
+        if let Some(p) = self.prepared.take()
+            && let Some((g, _)) = self.cloud.pending_positions.take()
+            && g == scene_gen
+        {
+            self.cloud.order = p.order;
+            self.cloud.starts = p.starts;
+            self.cloud.positions = Tagged { generation: self.next_generation(), data: Arc::new(p.positions) };
+            self.cloud.positions_for = g;
         }
         if self.cloud.positions_for != scene_gen
             && self.cloud.pending_positions.as_ref().is_none_or(|(g, _)| *g != scene_gen)
@@ -244,20 +260,30 @@ impl Viewport {
             self.cloud.pending_positions = Some((scene_gen, rx));
         }
         if self.cloud.positions_for != scene_gen {
+            self.stale = true;
             return;
         }
-        let plan_matters = matches!(self.point_color, PointColor::Type | PointColor::Fitness);
+        let plan_matters = matches!(self.point_color, PointColor::Type | PointColor::Fitness | PointColor::Distance);
         let key: ColorKey = (scene_gen, if plan_matters { session.plan_generation } else { 0 }, self.point_color);
-        if let Some((k, rx)) = &self.cloud.pending_colors
-            && let Ok(c) = rx.try_recv()
-        {
+        if let Some((k, rx)) = &self.cloud.pending_colors {
             let k = *k;
-            self.cloud.pending_colors = None;
-            if k.0 == scene_gen {
-                self.cloud.colors = Tagged { generation: self.next_generation(), data: Arc::new(c) };
-                self.cloud.colors_for = Some(k);
+            match rx.try_recv() {
+                Ok(c) => {
+                    self.cloud.pending_colors = None;
+                    if k.0 == scene_gen {
+                        self.cloud.colors = Tagged { generation: self.next_generation(), data: Arc::new(c) };
+                        self.cloud.colors_for = Some(k);
+                    }
+                }
+                Err(TryRecvError::Disconnected) => {
+                    // The thread died (a bug): keep the old colours rather than retry forever.
+                    self.cloud.pending_colors = None;
+                    self.cloud.colors_for = Some(k);
+                }
+                Err(TryRecvError::Empty) => {}
             }
         }
+        self.stale = self.cloud.colors_for != Some(key);
         if self.cloud.colors_for != Some(key) && self.cloud.pending_colors.as_ref().is_none_or(|(k, _)| *k != key) {
             let (tx, rx) = std::sync::mpsc::channel();
             let inputs = ColorInputs::new(session, self.point_color);
@@ -274,9 +300,14 @@ impl Viewport {
         }
     }
 
-    /// Whether point data is still being prepared in the background.
+    /// Whether point data is still being prepared in the background, or is out of date and
+    /// will be at the next frame.
     pub fn preparing(&self) -> bool {
-        self.cloud.pending_positions.is_some() || self.cloud.pending_colors.is_some()
+        let has_points = !self.cloud.positions.data.is_empty();
+        self.cloud.pending_positions.is_some()
+            || self.cloud.pending_colors.is_some()
+            || self.stale
+            || (has_points && self.cloud.colors_for.map(|k| k.2) != Some(self.point_color))
     }
 
     fn sync_mesh(&mut self, session: &Session) {
@@ -543,6 +574,8 @@ struct ColorInputs {
     mode: PointColor,
     /// Block id → (type index, fitness).
     blocks: HashMap<i64, (usize, f64)>,
+    /// Posed surface samples of every block (scene frame), for `Distance`.
+    samples: Vec<[f32; 3]>,
 }
 
 impl ColorInputs {
@@ -554,7 +587,19 @@ impl ColorInputs {
             .iter()
             .map(|b| (b.id as i64, (types.get(&b.type_name).copied().unwrap_or(0), b.fitness)))
             .collect();
-        ColorInputs { mode, blocks }
+        let mut samples = Vec::new();
+        if mode == PointColor::Distance
+            && let Some(catalog) = &session.catalog
+        {
+            let origin = session.origin();
+            for b in &session.plan.blocks {
+                if let Some(t) = catalog.get(&b.type_name) {
+                    let (r, offset) = (b.rotation_matrix(), b.position_vec() - origin);
+                    samples.extend(t.samples.iter().map(|(s, _)| (r * s.as_dvec3() + offset).as_vec3().to_array()));
+                }
+            }
+        }
+        ColorInputs { mode, blocks, samples }
     }
 }
 
@@ -584,6 +629,9 @@ fn point_colors(scene: &crate::cloud::Scene, order: &[u32], starts: &[usize], in
     let blocks = &inputs.blocks;
     let bounds = scene.bounds();
     let (z0, z1) = ((bounds.min.z - scene.origin.z) as f32, (bounds.max.z - scene.origin.z) as f32);
+    let tree = (mode == PointColor::Distance && !inputs.samples.is_empty())
+        .then(|| kiddo::ImmutableKdTree::<f32, 3>::new_from_slice(&inputs.samples).ok())
+        .flatten();
     let instance_fields: Vec<Option<&crate::cloud::FieldValues>> =
         scene.clouds.iter().map(|c| c.field("instance").map(|f| &f.values)).collect();
     use rayon::prelude::*;
@@ -610,6 +658,13 @@ fn point_colors(scene: &crate::cloud::Scene, order: &[u32], starts: &[usize], in
                 PointColor::Type => match instance().and_then(|id| blocks.get(&id)) {
                     Some(&(t, _)) => colors::category(t),
                     None => colors::UNLABELLED,
+                },
+                PointColor::Distance => match (&tree, cloud.points.get(i)) {
+                    (Some(t), Some(p)) => {
+                        let n = t.query(&p.to_array()).nearest_one::<kiddo::SquaredEuclidean<f32>>().execute();
+                        colors::ramp(n.distance.max(0.0).sqrt() / colors::DISTANCE_RANGE_M)
+                    }
+                    _ => colors::UNLABELLED,
                 },
                 PointColor::Fitness => match instance().and_then(|id| blocks.get(&id)) {
                     Some(&(_, f)) => colors::fitness(f),
