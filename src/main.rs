@@ -20,12 +20,22 @@ enum Command {
     Convert(cli::convert::ConvertArgs),
     /// Block catalog: generate the parametric catalog, describe a catalog.
     Blocks(cli::blocks::BlocksArgs),
+    /// The whole job: segmentation, pose and type of every block, as a plan.
+    Detect(cli::detect::DetectArgs),
     /// Synthetic breakwater scenes: physics stacking, UAV/MBES simulation, truth plans.
     Synth(cli::synth::SynthArgs),
+    /// Train the segmentation network on synthetic scenes.
+    #[cfg(feature = "learn")]
+    Train(cli::train::TrainArgs),
+    /// Instance segmentation of clouds with a trained model.
+    #[cfg(feature = "learn")]
+    Segment(cli::segment::SegmentArgs),
     /// Picture of clouds (top or oblique view) as PNG, without a display.
     Render(cli::render::RenderArgs),
     /// Compare a plan with a truth plan: segmentation, pose, detection, type metrics.
     Eval(cli::eval::EvalArgs),
+    /// Fit the pose and type of every segment of labelled clouds (PPF + ICP).
+    Fit(cli::fit::FitArgs),
     /// Benchmarks that print a table.
     Bench(cli::bench::BenchArgs),
     /// The desktop app (default), or its headless mode (`--headless`) for tests and screenshots.
@@ -39,9 +49,15 @@ fn main() -> std::process::ExitCode {
         Some(Command::Info(a)) => cli::info::run(a),
         Some(Command::Convert(a)) => cli::convert::run(a),
         Some(Command::Blocks(a)) => cli::blocks::run(a),
+        Some(Command::Detect(a)) => cli::detect::run(a),
         Some(Command::Synth(a)) => cli::synth::run(a),
         Some(Command::Render(a)) => cli::render::run(a),
+        #[cfg(feature = "learn")]
+        Some(Command::Train(a)) => cli::train::run(a),
+        #[cfg(feature = "learn")]
+        Some(Command::Segment(a)) => cli::segment::run(a),
         Some(Command::Eval(a)) => cli::eval::run(a),
+        Some(Command::Fit(a)) => cli::fit::run(a),
         Some(Command::Bench(a)) => cli::bench::run(a),
         #[cfg(feature = "gui")]
         Some(Command::Gui(a)) => cli::gui::run(a),

@@ -13,6 +13,13 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// Points of the bundled sample (both files).
+fn sample_points() -> usize {
+    let a = root().join("assets/samples");
+    let inputs = [a.join("sample_uav.ply"), a.join("sample_mbes.xyz")].map(|path| Input { path, sensor: None });
+    blockscan::cloud::Scene::read(&inputs).expect("sample").0.len()
+}
+
 fn truth() -> blockscan::plan::Plan {
     read_plan(&root().join("assets/samples/sample_truth.json")).expect("truth plan")
 }
@@ -144,7 +151,7 @@ fn a_corrupt_file_shows_an_error_and_keeps_the_session() {
     assert_eq!(errors.len(), 2, "{report}");
     assert!(errors.iter().all(|e| e.as_str().unwrap().contains("broken.ply")), "errors name the file: {report}");
     // The session survived: the sample clouds, all blocks and the earlier edit are still there.
-    assert_eq!(report["points"], 101334);
+    assert_eq!(report["points"], sample_points());
     assert_eq!(report["blocks"], 30);
     assert_eq!(report["undo"], serde_json::json!(["set type of block 2 to TP4"]));
     let plan = read_plan(&export).unwrap();
@@ -206,7 +213,7 @@ fn exports_csv_labelled_cloud_and_meshes() {
     let csv = blockscan::plan::read_plan_csv(&dir.path().join("p.csv")).unwrap();
     assert_eq!(csv.blocks.len(), 30);
     let (cloud, _) = blockscan::cloud::read_ply(&dir.path().join("labelled.ply"), None).unwrap();
-    assert_eq!(cloud.len(), 101334);
+    assert_eq!(cloud.len(), sample_points());
     let instance = cloud.field("instance").expect("instance field");
     let labelled = (0..cloud.len()).filter(|&i| instance.values.get_f64(i).is_some_and(|v| v >= 0.0)).count();
     // The sample's labels say 42299 points lie on blocks; labelling by the truth poses finds about those.
@@ -239,20 +246,22 @@ fn an_autosaved_session_is_offered_for_recovery() {
 fn clicking_a_block_in_the_view_selects_it_and_the_gizmo_moves_it() {
     let mut h = sample_app();
     h.command(Command::View(blockscan::app::viewport::camera::Preset::Top)).unwrap();
-    // Click the centre of block 12's posed mesh (its origin is the volume centroid).
+    // Click the centre of the highest block's posed mesh (its origin is the volume centroid;
+    // nothing lies above it in the top view).
     let s = &h.harness.state().session;
-    let centre = s.plan.block(12).unwrap().position_vec();
-    let at = h.harness.state().viewport.survey_to_screen(s, centre).expect("block 12 in view");
+    let top = s.plan.blocks.iter().max_by(|a, b| a.position[2].total_cmp(&b.position[2])).unwrap().id;
+    let centre = s.plan.block(top).unwrap().position_vec();
+    let at = h.harness.state().viewport.survey_to_screen(s, centre).expect("block in view");
     h.harness.hover_at(at);
     h.harness.step();
     h.harness.drag_at(at);
     h.harness.step();
     h.harness.drop_at(at);
     h.settle().unwrap();
-    assert_eq!(h.app().session.selection, Some(12), "clicked at {at:?}");
+    assert_eq!(h.app().session.selection, Some(top), "clicked at {at:?}");
 
     // Drag the x arrow's tip 60 points along the screen x axis.
-    let before = h.app().session.plan.block(12).unwrap().clone();
+    let before = h.app().session.plan.block(top).unwrap().clone();
     let len = h.app().viewport.camera.distance as f64 * 0.12;
     let s = &h.harness.state().session;
     let tip = h.harness.state().viewport.survey_to_screen(s, centre + glam::DVec3::X * len).unwrap();
@@ -266,14 +275,14 @@ fn clicking_a_block_in_the_view_selects_it_and_the_gizmo_moves_it() {
     }
     h.harness.drop_at(tip + egui::vec2(60.0, 0.0));
     h.settle().unwrap();
-    let after = h.app().session.plan.block(12).unwrap().clone();
+    let after = h.app().session.plan.block(top).unwrap().clone();
     let undo: Vec<String> = h.app().session.history.undo.iter().map(|e| e.label.clone()).collect();
     assert_eq!(undo.len(), 1, "one edit per drag: {undo:?}");
     let dx = after.position[0] - before.position[0];
     assert!(dx > 0.1, "moved along +x by {dx}");
     assert_eq!((after.position[1], after.position[2]), (before.position[1], before.position[2]));
     h.command(Command::Undo).unwrap();
-    assert_eq!(h.app().session.plan.block(12).unwrap(), &before);
+    assert_eq!(h.app().session.plan.block(top).unwrap(), &before);
 }
 
 #[test]
@@ -304,7 +313,7 @@ fn a_missed_block_is_added_at_the_point_under_the_cursor_and_sessions_reopen() {
     h2.command(Command::OpenSession(path)).unwrap();
     let s2 = &h2.app().session;
     assert_eq!(s2.plan.blocks.len(), 31);
-    assert_eq!(s2.points_len(), 101334);
+    assert_eq!(s2.points_len(), sample_points());
     h2.command(Command::Undo).unwrap();
     assert_eq!(h2.app().session.plan.blocks.len(), 30);
 }

@@ -5,12 +5,18 @@ pub mod bench;
 pub mod bench_synth;
 pub mod blocks;
 pub mod convert;
+pub mod detect;
 pub mod eval;
+pub mod fit;
 #[cfg(feature = "gui")]
 pub mod gui;
 pub mod info;
 pub mod render;
 pub mod synth;
+#[cfg(feature = "learn")]
+pub mod segment;
+#[cfg(feature = "learn")]
+pub mod train;
 
 use crate::cloud::{Input, Sensor};
 use std::path::PathBuf;
