@@ -189,17 +189,32 @@ fn clicking_a_row_selects_and_the_edit_menu_undoes() {
 }
 
 #[test]
-fn the_pipeline_runs_from_the_menu_and_reports_what_it_did() {
+fn the_pipeline_starts_from_the_menu_shows_progress_and_cancels_cleanly() {
+    // The full run (blockscan detect on the sample, ~15 s here) is covered by tests/window.rs;
+    // here the menu starts it, the progress bar shows the stage, and Cancel leaves the session as it was.
     let mut h = sample_app();
+    let before = h.app().session.plan.clone();
     h.harness.get_by_label("Pipeline").click();
     h.settle().unwrap();
     h.harness.get_by_label("Run pipeline").click();
+    let start = std::time::Instant::now();
+    loop {
+        h.harness.step();
+        let stage = h.app().job_progress().map(|(_, p, _)| p.stage.clone());
+        if stage.as_deref() == Some("segment blocks") {
+            break;
+        }
+        assert!(start.elapsed().as_secs() < 60, "the run never reached segmentation (stage {stage:?})");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    assert!(h.harness.query_by_label_contains("run pipeline: segment blocks").is_some(), "progress bar shows the stage");
+    h.harness.get_by_label("Cancel").click();
     h.settle().unwrap();
     let log: Vec<String> = h.app().session.log.iter().map(|l| l.text.clone()).collect();
     assert!(log.iter().any(|l| l.contains("points/m²")), "{log:#?}");
-    assert!(log.iter().any(|l| l.starts_with("pipeline finished")), "{log:#?}");
-    // No stage invents blocks: the plan is the one opened.
-    assert_eq!(h.app().session.plan.blocks.len(), 30);
+    assert!(log.iter().any(|l| l.contains("cancelled; session unchanged")), "{log:#?}");
+    assert_eq!(h.app().session.plan, before);
+    assert!(h.app().session.history.undo.is_empty());
 }
 
 #[test]

@@ -51,9 +51,12 @@ fn a_real_window_loads_the_sample_runs_the_pipeline_and_exports() {
     assert!(r["adapter"].as_str().is_some_and(|a| !a.is_empty()), "the window had a wgpu adapter: {r}");
     let log: Vec<&str> = r["log"].as_array().unwrap().iter().filter_map(|l| l.as_str()).collect();
     assert!(log.iter().any(|l| l.starts_with("pipeline finished")), "{log:#?}");
+    assert!(log.iter().any(|l| l.starts_with("detect: ")), "the real detection ran: {log:#?}");
     let plan = blockscan::plan::read_plan(&export).unwrap();
     assert_eq!(plan.block(5).unwrap().type_name, "TP8");
-    assert_eq!(plan.blocks.len(), 30);
+    // The exported plan is the pipeline's (one undoable step replaced the opened plan), edited.
+    assert!(!plan.blocks.is_empty());
+    assert_eq!(r["undo"][0], "blocks from the pipeline run");
     // A clean exit removes the autosave of the edit.
     assert!(!dir.path().join("state/autosave.json").exists());
 }

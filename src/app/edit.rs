@@ -156,6 +156,20 @@ impl Edit {
         Ok(Edit::single(format!("add block {} ({})", block.id, block.type_name), plan.blocks.len(), None, Some(block)))
     }
 
+    /// Replaces every block with `blocks` (a pipeline run's result) as one undo step; the new
+    /// blocks keep their status.
+    pub fn replace_all(plan: &Plan, blocks: Vec<Block>, label: impl Into<String>) -> Edit {
+        let mut changes: Vec<Change> = plan
+            .blocks
+            .iter()
+            .enumerate()
+            .rev()
+            .map(|(index, b)| Change { id: b.id, index, before: Some(b.clone()), after: None })
+            .collect();
+        changes.extend(blocks.into_iter().enumerate().map(|(index, b)| Change { id: b.id, index, before: None, after: Some(b) }));
+        Edit { label: label.into(), changes }
+    }
+
     /// Several edits as one undo step (e.g. "mark all confirmed").
     pub fn batch(label: impl Into<String>, edits: Vec<Edit>) -> Edit {
         Edit { label: label.into(), changes: edits.into_iter().flat_map(|e| e.changes).collect() }
@@ -381,6 +395,18 @@ mod tests {
         assert!(matches!(h.undo(&mut plan), Err(EditError::Mismatch(_))));
         assert_eq!(plan, before);
         assert_eq!(h.undo.len(), 1);
+    }
+
+    #[test]
+    fn replace_all_is_one_undoable_step() {
+        let mut plan = plan3();
+        let mut h = History::default();
+        let new = vec![Block::new(1, "TP8", DVec3::new(1.0, 2.0, 3.0), DMat3::IDENTITY), Block::new(9, "TP4", DVec3::ONE, DMat3::IDENTITY)];
+        let e = Edit::replace_all(&plan, new.clone(), "run");
+        h.apply(&mut plan, e).unwrap();
+        assert_eq!(plan.blocks, new);
+        h.undo(&mut plan).unwrap();
+        assert_eq!(plan, plan3());
     }
 
     #[test]

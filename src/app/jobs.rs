@@ -244,13 +244,18 @@ pub fn open_plan(path: PathBuf, r: &Reporter) -> Result<JobOutput, JobError> {
     Ok(JobOutput::Plan(plan, path))
 }
 
-/// The pipeline as far as its stages exist, on the open scene.
-///
-/// Stages: (1) cloud statistics (plan-area density per cloud) — real; (2) segmentation and
-/// (3) pose fitting — not available in this build: the stage says so in the log and the run
-/// ends without a plan rather than inventing one. Once `detect`/`fit` land, they are called
-/// here with the same reporter.
-pub fn run_pipeline(scene: Arc<Scene>, r: &Reporter) -> Result<JobOutput, JobError> {
+/// The trained segmentation network shipped with blockscan, if present.
+pub fn default_model_dir() -> PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/segment")
+}
+
+/// The pipeline on the open scene: (1) cloud statistics, then [`crate::pipeline::detect`]
+/// — (2) segmentation (the trained network when `assets/models/segment` exists, else the
+/// classical region growing) and (3) pose and type by PPF + ICP — the same function as
+/// `blockscan detect`. Without a catalog only the statistics run.
+pub fn run_pipeline(scene: Arc<Scene>, catalog: Option<Arc<Catalog>>, r: &Reporter) -> Result<JobOutput, JobError> {
+    use crate::pipeline::{DetectOptions, Segmentation, Stage};
+    use std::sync::atomic::AtomicU8;
     const STAGES: usize = 3;
     let mut out = PipelineOutput::default();
     r.stage(0, STAGES, "cloud statistics");
@@ -271,12 +276,50 @@ pub fn run_pipeline(scene: Arc<Scene>, r: &Reporter) -> Result<JobOutput, JobErr
         r.fraction((i + 1) as f32 / n as f32);
     }
     r.check_cancel()?;
+    let Some(catalog) = catalog else {
+        r.log("detection skipped: open a block catalog first");
+        return Ok(JobOutput::Pipeline(out));
+    };
+    let model = default_model_dir();
+    let segmentation = if model.join("config.json").is_file() || model.is_dir() {
+        r.log(format!("segmentation: network in {}", model.display()));
+        Segmentation::Network(model)
+    } else {
+        r.log("segmentation: no trained network shipped; classical region growing");
+        Segmentation::Classical(Default::default())
+    };
+    let options = DetectOptions {
+        segmentation,
+        types: None,
+        model_cache: crate::cli::fit::default_cache_dir(),
+        seed: 1,
+        min_points: 50,
+    };
     r.stage(1, STAGES, "segment blocks");
-    r.log("segmentation: not available in this build (the segmentation stage is not implemented yet); skipped");
-    r.check_cancel()?;
-    r.stage(2, STAGES, "fit poses");
-    r.log("pose fitting: needs segmented instances; skipped. Open a plan (File ▸ Open plan) to review fitted blocks");
-    r.fraction(1.0);
+    let current = AtomicU8::new(1);
+    let progress = |stage: Stage, f: f32| {
+        let index = if stage == Stage::Segment { 1 } else { 2 };
+        if current.swap(index, Ordering::Relaxed) != index {
+            r.stage(index as usize, STAGES, if index == 1 { "segment blocks" } else { "fit poses and types" });
+        }
+        r.fraction(f);
+    };
+    let catalog_ref = catalog.path.display().to_string();
+    let d = crate::pipeline::detect(&scene, &catalog, &catalog_ref, &options, &progress, &r.cancel).map_err(|e| {
+        if r.cancel.load(Ordering::Relaxed) { JobError::Cancelled } else { JobError::Failed(format!("detect: {e:#}")) }
+    })?;
+    r.log(format!(
+        "detect: {} segments, {} blocks ({:.1} s segmenting, {:.1} s models, {:.1} s pose)",
+        d.segments,
+        d.plan.blocks.len(),
+        d.times.segment.as_secs_f64(),
+        d.times.models.as_secs_f64(),
+        d.times.pose.as_secs_f64()
+    ));
+    for s in d.skipped.iter().take(20) {
+        r.log(format!("  skipped: {s}"));
+    }
+    out.plan = Some(d.plan);
     Ok(JobOutput::Pipeline(out))
 }
 

@@ -200,12 +200,15 @@ impl App {
                 self.session.set_plan(p, Some(path));
             }
             JobOutput::Pipeline(out) => {
+                let found = out.plan.as_ref().map_or(0, |p| p.blocks.len());
                 self.session.log(
                     Level::Info,
-                    format!("pipeline finished: statistics for {} clouds; no detection stage yet", out.density.len()),
+                    format!("pipeline finished: statistics for {} clouds, {found} blocks detected", out.density.len()),
                 );
                 if let Some(plan) = out.plan {
-                    self.session.set_plan(plan, None);
+                    // One undoable step, so that a run never costs the blocks under review.
+                    let e = Edit::replace_all(&self.session.plan, plan.blocks, "blocks from the pipeline run");
+                    self.session.apply(Ok(e));
                 }
             }
         }
@@ -244,7 +247,10 @@ impl App {
                 Err(e) => s.log(Level::Error, format!("{e:#}")),
             },
             Command::RunPipeline => match s.scene.clone() {
-                Some(scene) => self.queue_job("run pipeline", Box::new(move |r| jobs::run_pipeline(scene, r))),
+                Some(scene) => {
+                    let catalog = s.catalog.clone();
+                    self.queue_job("run pipeline", Box::new(move |r| jobs::run_pipeline(scene, catalog, r)))
+                }
                 None => s.log(Level::Error, "run pipeline: open survey clouds first"),
             },
             Command::Cancel => {
