@@ -4,7 +4,7 @@
 #     screenshots/make.sh
 #
 # run from the repository root. Every picture is a real render of the bundled sample (its truth
-# plan standing in for fitted blocks until the pipeline's detection stage exists).
+# plan as the blocks under review; fitness.png shows a Pipeline ▸ Run result).
 set -eu
 cd "$(dirname "$0")/.."
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}"
