@@ -4,7 +4,7 @@
 #     screenshots/make.sh
 #
 # run from the repository root. Every picture is a real render of the bundled sample (its truth
-# plan standing in for fitted blocks until the pipeline's detection stage exists).
+# plan as the blocks under review; fitness.png shows a Pipeline ▸ Run result).
 set -eu
 cd "$(dirname "$0")/.."
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}"
@@ -14,5 +14,6 @@ run() { "$bin" gui --headless --size 1280x800 "$@"; }
 run --screenshot screenshots/sample_types.png
 run --script screenshots/scripts/table_selected.json --screenshot screenshots/table_selected.png
 run --script screenshots/scripts/fitness.json --screenshot screenshots/fitness.png
+run --script screenshots/scripts/distance.json --screenshot screenshots/distance.png
 run --script screenshots/scripts/edit.json
 echo "wrote screenshots/*.png"
