@@ -73,3 +73,43 @@ fn a_bad_file_gives_a_clear_error_and_a_failing_exit_code() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("broken_survey.csv") && err.contains("line 3, column 3") && !err.contains("panicked"), "{err}");
 }
+
+#[test]
+fn detect_runs_the_whole_job_on_the_sample() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let plan_path = dir.path().join("plan.json");
+    let labels_path = dir.path().join("labels.ply");
+    let out = blockscan()
+        .current_dir(root())
+        .args(["detect", "assets/samples/sample_uav.ply", "assets/samples/sample_mbes.xyz", "--classical", "--types", "TP4,TP8", "--out"])
+        .arg(&plan_path)
+        .arg("--labels")
+        .arg(&labels_path)
+        .output()
+        .expect("run");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("| TP4 |") && stdout.contains("time: read"), "{stdout}");
+    let plan = blockscan::plan::read_plan(&plan_path).expect("plan");
+    plan.validate().expect("valid plan");
+    assert!(!plan.blocks.is_empty());
+    assert!(plan.blocks.iter().all(|b| b.fitness >= blockscan::pipeline::MIN_FITNESS && !b.scores.is_empty()));
+    let (labels, _) = blockscan::cloud::read_cloud(&labels_path, None).expect("labels");
+    let (uav, _) = blockscan::cloud::read_cloud(&root().join("assets/samples/sample_uav.ply"), None).expect("uav");
+    let (mbes, _) = blockscan::cloud::read_cloud(&root().join("assets/samples/sample_mbes.xyz"), None).expect("mbes");
+    assert_eq!(labels.len(), uav.len() + mbes.len());
+    let inst = labels.field("instance").expect("instance field");
+    for i in 0..labels.len() {
+        let id = inst.values.get_f64(i).unwrap_or(-2.0) as i64;
+        assert!(id == -1 || plan.block(id as u32).is_some(), "label {id} has no block");
+    }
+    // A model folder that does not exist is an error naming it.
+    let out = blockscan()
+        .current_dir(root())
+        .args(["detect", "assets/samples/sample_uav.ply", "--model", "/nonexistent/model", "--out"])
+        .arg(&plan_path)
+        .output()
+        .expect("run");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/model"));
+}

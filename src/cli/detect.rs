@@ -36,9 +36,10 @@ pub struct DetectArgs {
     /// Also write the labelled cloud: input points with `instance` = plan block id (−1 none).
     #[arg(long)]
     pub labels: Option<PathBuf>,
-    /// Segmentation model folder.
-    #[arg(long, default_value = "assets/models/segment")]
-    pub model: PathBuf,
+    /// Segmentation model folder (default: assets/models/segment when it holds a trained
+    /// model, else the classical baseline, with a note).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
     /// Use the classical baseline (region growing on normals) instead of the network.
     #[arg(long)]
     pub classical: bool,
@@ -50,6 +51,27 @@ pub struct DetectArgs {
     pub seed: u64,
 }
 
+/// The segmentation asked for: `--classical`, `--model DIR`, the shipped model, or (none
+/// shipped) the classical baseline.
+fn segmentation(args: &DetectArgs) -> Segmentation {
+    if args.classical {
+        return Segmentation::Classical(RegionGrowing::default());
+    }
+    if let Some(dir) = &args.model {
+        return Segmentation::Network(dir.clone());
+    }
+    let shipped = PathBuf::from(DEFAULT_MODEL);
+    if shipped.join("model.bpk").is_file() {
+        Segmentation::Network(shipped)
+    } else {
+        eprintln!("note: no trained network in {DEFAULT_MODEL}; segmenting with the classical baseline (region growing)");
+        Segmentation::Classical(RegionGrowing::default())
+    }
+}
+
+/// Where the shipped segmentation model lives (relative to the working directory).
+pub const DEFAULT_MODEL: &str = "assets/models/segment";
+
 /// Runs `blockscan detect`.
 pub fn run(args: DetectArgs) -> Result<()> {
     let started = Instant::now();
@@ -58,7 +80,7 @@ pub fn run(args: DetectArgs) -> Result<()> {
     let read_s = started.elapsed().as_secs_f64();
     let catalog = Catalog::load(&args.catalog)?;
     let options = DetectOptions {
-        segmentation: if args.classical { Segmentation::Classical(RegionGrowing::default()) } else { Segmentation::Network(args.model.clone()) },
+        segmentation: segmentation(&args),
         types: args.types.clone(),
         model_cache: args.cache.clone().unwrap_or_else(default_cache_dir),
         seed: args.seed,
