@@ -47,7 +47,7 @@ pub fn region_growing(points: &[Vec3], normals: &[Vec3], p: &RegionGrowing) -> V
                 .execute()
                 .iter()
                 .filter(|r| r.distance <= max_d2)
-                .map(|r| r.item as u32)
+                .map(|r| r.item)
                 .collect()
         })
         .collect();
