@@ -28,6 +28,19 @@ pub enum Segmentation {
 /// Fits with a smaller share of their segment's points on the model are rejected.
 pub const MIN_FITNESS: f64 = 0.2;
 
+/// Checks that a fit is a block: fitness at least [`MIN_FITNESS`] and the model origin
+/// within one diameter of the segment's points (ICP can run off on tiny segments).
+pub fn plausible(fit: &crate::pose::SegmentFit, points: &[Vec3], catalog: &Catalog) -> Result<(), String> {
+    let centroid = points.iter().fold(glam::DVec3::ZERO, |a, p| a + p.as_dvec3()) / points.len().max(1) as f64;
+    let w = fit.winner();
+    let reach = catalog.get(&w.type_name).map(|t| t.diameter).unwrap_or(0.0);
+    let off = w.position.distance(centroid);
+    if w.scores.fitness < MIN_FITNESS || off > reach {
+        return Err(format!("best fit {} has fitness {:.2} at {:.2} m from the points", w.type_name, w.scores.fitness, off));
+    }
+    Ok(())
+}
+
 /// Options of [`detect`].
 #[derive(Clone, Debug)]
 pub struct DetectOptions {
@@ -159,19 +172,8 @@ pub fn detect(
     for (seg, fit) in segments.iter().zip(fits) {
         match fit {
             Ok(f) => {
-                // A fit whose model lies away from its points (ICP run off) is no block.
-                let centroid = seg.points.iter().fold(glam::DVec3::ZERO, |a, p| a + p.as_dvec3()) / seg.points.len().max(1) as f64;
-                let w = f.winner();
-                let reach = catalog.get(&w.type_name).map(|t| t.diameter).unwrap_or(0.0);
-                if w.scores.fitness < MIN_FITNESS || w.position.distance(centroid) > reach {
-                    skipped.push(format!(
-                        "segment {} ({} points): best fit {} has fitness {:.2} at {:.2} m from the points",
-                        seg.id,
-                        seg.points.len(),
-                        w.type_name,
-                        w.scores.fitness,
-                        w.position.distance(centroid)
-                    ));
+                if let Err(why) = plausible(&f, &seg.points, catalog) {
+                    skipped.push(format!("segment {} ({} points): {why}", seg.id, seg.points.len()));
                     continue;
                 }
                 plan.blocks.push(block_of(seg.id, &f, scene.origin));

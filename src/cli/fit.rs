@@ -152,7 +152,10 @@ pub fn run(args: FitArgs) -> Result<()> {
     let mut skipped = Vec::new();
     for (seg, fit) in segments.iter().zip(fits) {
         match fit {
-            Ok(f) => plan.blocks.push(block_of(seg.id, &f, scene.origin)),
+            Ok(f) => match crate::pipeline::plausible(&f, &seg.points, &catalog) {
+                Ok(()) => plan.blocks.push(block_of(seg.id, &f, scene.origin)),
+                Err(why) => skipped.push(format!("segment {}: {why}", seg.id)),
+            },
             Err(e) => skipped.push(format!("segment {}: {e}", seg.id)),
         }
     }
