@@ -5,7 +5,7 @@ use crate::cloud::{Sensor, read_cloud};
 use crate::eval::{EvalOptions, LabelledPoints, evaluate};
 use crate::plan::{Block, Plan};
 use crate::pose::simulate::{SensorSim, grid_region, simulate};
-use crate::pose::{ModelParams, PoseModel};
+use crate::pose::PoseModel;
 use anyhow::{Context, Result, bail};
 use glam::DVec3;
 use serde::Serialize;
@@ -99,15 +99,9 @@ pub struct FitBench {
     /// Runs of the fit; the best wall time is reported.
     #[arg(long, default_value_t = 1)]
     pub repeat: usize,
-    /// Distance step of the PPF model as a fraction of the block diameter.
-    #[arg(long, default_value_t = ModelParams::default().distance_step_rel)]
-    pub distance_step: f32,
-    /// Angle bins over 360° of the PPF model.
-    #[arg(long, default_value_t = ModelParams::default().angle_bins)]
-    pub angle_bins: u32,
-    /// Voting reference points per segment and type.
-    #[arg(long)]
-    pub references: Option<usize>,
+    /// PPF model and voting settings.
+    #[command(flatten)]
+    pub ppf: super::fit::PpfArgs,
     /// Instead of the grid region: scenes of `blockscan synth` (PLY with `instance` and
     /// `sensor` fields; the truth plan `STEM.truth.json` beside each). Accuracy is reported
     /// per sensor over the blocks with at least `--min-visible` of their surface covered.
@@ -200,7 +194,7 @@ fn bench_fit(b: &FitBench) -> Result<()> {
         write_region(dir, &points, &ids, &region, &truth)?;
     }
 
-    let model_params = ModelParams { distance_step_rel: b.distance_step, angle_bins: b.angle_bins, ..ModelParams::default() };
+    let model_params = b.ppf.model_params();
     let cache = tempfile::tempdir()?;
     let t = Instant::now();
     let models = load_models(&catalog, Some(&b.types), &model_params, cache.path())?;
@@ -216,7 +210,7 @@ fn bench_fit(b: &FitBench) -> Result<()> {
             s.points.push(*p);
         }
     }
-    let options = FitOptions { seed: b.seed, noise: Some(noise as f32), min_points: 30, model: model_params, references: b.references };
+    let options = FitOptions { seed: b.seed, noise: Some(noise as f32), min_points: 30, model: model_params, references: b.ppf.references };
     let mut best_wall = f64::INFINITY;
     let mut best_cpu = f64::INFINITY;
     let mut result = None;
@@ -263,7 +257,7 @@ fn bench_fit(b: &FitBench) -> Result<()> {
         );
     }
     println!();
-    println!("PPF: distance step {} × diameter, {} angle bins, {} references per segment and type", b.distance_step, b.angle_bins, b.references.unwrap_or(crate::pose::FitParams::default().max_references));
+    println!("PPF: distance step {} × diameter, {} angle bins, {} references per segment and type", b.ppf.distance_step, b.ppf.angle_bins, b.ppf.references.unwrap_or(crate::pose::FitParams::default().max_references));
     println!("votes cast: {:.1} M ({:.2} M per segment); scene pairs {} (duplicates skipped {})", times.votes as f64 / 1e6, times.votes as f64 / 1e6 / n, times.pairs, times.duplicate_pairs);
     let pose = &report.pose;
     let pct = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{:.1} %", 100.0 * x));
@@ -327,11 +321,11 @@ fn bench_fit_scenes(b: &FitBench) -> Result<()> {
     use kiddo::{ImmutableKdTree, SquaredEuclidean};
     use std::collections::BTreeMap;
     let catalog = Catalog::load(&b.catalog)?;
-    let model_params = ModelParams { distance_step_rel: b.distance_step, angle_bins: b.angle_bins, ..ModelParams::default() };
+    let model_params = b.ppf.model_params();
     let cache = tempfile::tempdir()?;
     let models = load_models(&catalog, Some(&b.types), &model_params, cache.path())?;
     let candidates: Vec<&PoseModel> = models.iter().collect();
-    let options = FitOptions { seed: b.seed, noise: b.noise.map(|n| n as f32), min_points: 30, model: model_params, references: b.references };
+    let options = FitOptions { seed: b.seed, noise: b.noise.map(|n| n as f32), min_points: 30, model: model_params, references: b.ppf.references };
     let mut tallies: BTreeMap<&'static str, SensorTally> = BTreeMap::new();
     let mut all_times = crate::pose::StageTimes::default();
     for path in &b.scenes {
@@ -422,7 +416,7 @@ fn bench_fit_scenes(b: &FitBench) -> Result<()> {
         println!("{}: {} points, {} segments, fit in {wall:.2} s (wall, {} threads)", path.display(), cloud.len(), segments.len(), rayon::current_num_threads());
     }
     println!();
-    println!("candidates {}; PPF distance step {} × diameter, {} angle bins; blocks with ≥ {:.0} % of the surface covered by their points", b.types.join(","), b.distance_step, b.angle_bins, b.min_visible * 100.0);
+    println!("candidates {}; PPF distance step {} × diameter, {} angle bins; blocks with ≥ {:.0} % of the surface covered by their points", b.types.join(","), b.ppf.distance_step, b.ppf.angle_bins, b.min_visible * 100.0);
     println!();
     println!("| sensor | blocks | fitted | correct (ADD-S < 0.1 H) | strictly correct | type accuracy | translation mm median | rotation ° median |");
     println!("|---|---:|---:|---:|---:|---:|---:|---:|");

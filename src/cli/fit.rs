@@ -54,15 +54,9 @@ pub struct FitArgs {
     /// Segments with fewer points are skipped.
     #[arg(long, default_value_t = 30)]
     pub min_points: usize,
-    /// Distance step of the PPF model as a fraction of the block diameter.
-    #[arg(long, default_value_t = ModelParams::default().distance_step_rel)]
-    pub distance_step: f32,
-    /// Angle bins over 360° of the PPF model.
-    #[arg(long, default_value_t = ModelParams::default().angle_bins)]
-    pub angle_bins: u32,
-    /// Voting reference points per segment and type.
-    #[arg(long)]
-    pub references: Option<usize>,
+    /// PPF model and voting settings.
+    #[command(flatten)]
+    pub ppf: PpfArgs,
     /// Folder of the PPF model cache (default: $XDG_CACHE_HOME/blockscan/ppf or
     /// ~/.cache/blockscan/ppf).
     #[arg(long)]
@@ -77,6 +71,27 @@ pub struct Segment {
     pub points: Vec<Vec3>,
     /// The sensor most of its points come from.
     pub sensor: Sensor,
+}
+
+/// PPF settings shared by `fit` and `bench fit`.
+#[derive(clap::Args, Debug, Clone, Copy)]
+pub struct PpfArgs {
+    /// Distance step of the PPF model as a fraction of the block diameter.
+    #[arg(long, default_value_t = ModelParams::default().distance_step_rel)]
+    pub distance_step: f32,
+    /// Angle bins over 360° of the PPF model.
+    #[arg(long, default_value_t = ModelParams::default().angle_bins)]
+    pub angle_bins: u32,
+    /// Voting reference points per segment and type.
+    #[arg(long)]
+    pub references: Option<usize>,
+}
+
+impl PpfArgs {
+    /// The model parameters these settings ask for.
+    pub fn model_params(&self) -> ModelParams {
+        ModelParams { distance_step_rel: self.distance_step, angle_bins: self.angle_bins, ..ModelParams::default() }
+    }
 }
 
 /// Settings of [`fit_all`].
@@ -141,11 +156,11 @@ pub fn run(args: FitArgs) -> Result<()> {
     let (scene, _) = Scene::read(&inputs)?;
     let labels = read_labels(&scene, &args)?;
     let catalog = Catalog::load(&args.catalog)?;
-    let model_params = ModelParams { distance_step_rel: args.distance_step, angle_bins: args.angle_bins, ..ModelParams::default() };
+    let model_params = args.ppf.model_params();
     let models = load_models(&catalog, args.types.as_deref(), &model_params, &args.cache.clone().unwrap_or_else(default_cache_dir))?;
     let candidates: Vec<&PoseModel> = models.iter().collect();
     let segments = segments(&scene, &labels);
-    let options = FitOptions { seed: args.seed, noise: args.noise, min_points: args.min_points, model: model_params, references: args.references };
+    let options = FitOptions { seed: args.seed, noise: args.noise, min_points: args.min_points, model: model_params, references: args.ppf.references };
     let (fits, times) = fit_all(&segments, &candidates, &options, true);
 
     let mut plan = Plan::new(scene.origin, args.catalog.display().to_string());
