@@ -294,6 +294,7 @@ pub fn run_pipeline(scene: Arc<Scene>, catalog: Option<Arc<Catalog>>, r: &Report
         model_cache: crate::cli::fit::default_cache_dir(),
         seed: 1,
         min_points: 50,
+        refine: Some(Default::default()),
     };
     r.stage(1, STAGES, "segment blocks");
     let current = AtomicU8::new(1);

@@ -5,6 +5,7 @@ use super::fit::default_cache_dir;
 use super::{parse_inputs, sensor_arg};
 use crate::catalog::Catalog;
 use crate::cloud::{Cloud, Field, FieldValues, Scene, Sensor, write_ply};
+use crate::pipeline::refine::RefineParams;
 use crate::pipeline::{DetectOptions, Segmentation, Stage, detect};
 use crate::plan::write_plan;
 use crate::segment::classical::RegionGrowing;
@@ -43,6 +44,10 @@ pub struct DetectArgs {
     /// Use the classical baseline (region growing on normals) instead of the network.
     #[arg(long)]
     pub classical: bool,
+    /// Keep the segmentation's labels: skip the fit-driven refinement (re-assigning points
+    /// by the fitted blocks, dropping duplicates, fitting leftovers). For comparisons.
+    #[arg(long)]
+    pub no_refine: bool,
     /// PPF model cache folder (default: the user cache).
     #[arg(long)]
     pub cache: Option<PathBuf>,
@@ -85,19 +90,26 @@ pub fn run(args: DetectArgs) -> Result<()> {
         model_cache: args.cache.clone().unwrap_or_else(default_cache_dir),
         seed: args.seed,
         min_points: 50,
+        refine: if args.no_refine { None } else { Some(RefineParams::default()) },
     };
     let bars = MultiProgress::new();
     let style = ProgressStyle::with_template("{prefix:>8} {bar:40} {percent:>3}%  {elapsed}").unwrap_or_else(|_| ProgressStyle::default_bar());
     let seg_bar = bars.add(ProgressBar::new(1000).with_style(style.clone()).with_prefix("segment"));
-    let pose_bar = bars.add(ProgressBar::new(1000).with_style(style).with_prefix("pose"));
+    let pose_bar = bars.add(ProgressBar::new(1000).with_style(style.clone()).with_prefix("pose"));
+    let refine_bar = bars.add(ProgressBar::new(1000).with_style(style).with_prefix("refine"));
     let progress = |stage: Stage, f: f32| {
-        let bar = if stage == Stage::Segment { &seg_bar } else { &pose_bar };
+        let bar = match stage {
+            Stage::Segment => &seg_bar,
+            Stage::Pose => &pose_bar,
+            Stage::Refine => &refine_bar,
+        };
         bar.set_position((f.clamp(0.0, 1.0) * 1000.0) as u64);
     };
     let cancel = AtomicBool::new(false);
     let found = detect(&scene, &catalog, &args.catalog.display().to_string(), &options, &progress, &cancel)?;
     seg_bar.finish_and_clear();
     pose_bar.finish_and_clear();
+    refine_bar.finish_and_clear();
     let csv = args.out.extension().is_some_and(|e| e.eq_ignore_ascii_case("csv"));
     if csv { crate::plan::write_plan_csv(&args.out, &found.plan)? } else { write_plan(&args.out, &found.plan)? }
     if let Some(path) = &args.labels {
@@ -128,10 +140,11 @@ pub fn run(args: DetectArgs) -> Result<()> {
         args.out.display()
     );
     println!(
-        "time: read {read_s:.2} s, segment {:.2} s, PPF models {:.2} s, pose + type {:.2} s, total {:.2} s",
+        "time: read {read_s:.2} s, segment {:.2} s, PPF models {:.2} s, pose + type {:.2} s, refine {:.2} s, total {:.2} s",
         found.times.segment.as_secs_f64(),
         found.times.models.as_secs_f64(),
         found.times.pose.as_secs_f64(),
+        found.times.refine.as_secs_f64(),
         started.elapsed().as_secs_f64()
     );
     Ok(())

@@ -2,7 +2,7 @@
 //! `blockscan synth` scenes (CPU; resumable; config and history saved beside the weights).
 
 use crate::segment::train::{TrainOptions, train};
-use crate::segment::{Backbone, SegmentConfig};
+use crate::segment::{Backbone, Clustering, SegmentConfig};
 use anyhow::Result;
 use std::path::PathBuf;
 
@@ -21,7 +21,7 @@ pub struct TrainArgs {
     /// Tiles per batch.
     #[arg(long, default_value_t = 4)]
     pub batch: usize,
-    /// Adam learning rate.
+    /// Adam learning rate at the start (it decays along a cosine to 5 % by the last epoch).
     #[arg(long, default_value_t = 1e-3)]
     pub lr: f64,
     /// Seed of shuffling, augmentation and pair sampling.
@@ -30,6 +30,12 @@ pub struct TrainArgs {
     /// Backbone.
     #[arg(long, value_enum, default_value_t = Backbone::EdgeConv)]
     pub backbone: Backbone,
+    /// How instances are formed from the outputs (both heads are trained either way).
+    #[arg(long, value_enum, default_value_t = Clustering::Offset)]
+    pub clustering: Clustering,
+    /// Width of the backbone layers.
+    #[arg(long, default_value_t = 64)]
+    pub width: usize,
     /// Points per tile.
     #[arg(long, default_value_t = 2048)]
     pub points: usize,
@@ -55,7 +61,14 @@ pub fn run(args: TrainArgs) -> Result<()> {
         Some(h) => h,
         None => mean_height(&manifest)?,
     };
-    let config = SegmentConfig { backbone: args.backbone, points_per_tile: args.points, ref_height_m: ref_height, ..SegmentConfig::default() };
+    let config = SegmentConfig {
+        backbone: args.backbone,
+        clustering: args.clustering,
+        width: args.width,
+        points_per_tile: args.points,
+        ref_height_m: ref_height,
+        ..SegmentConfig::default()
+    };
     let options = TrainOptions {
         data: args.data.clone(),
         epochs: args.epochs,

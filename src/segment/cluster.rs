@@ -1,8 +1,42 @@
-//! From network outputs to instances (FPCC's inference): centres are points with a high
-//! centre score, thinned by greedy 3D non-maximum suppression; every block point joins
-//! the centre nearest in embedding space among the centres within a 3D radius.
+//! From network outputs to instances, two ways.
+//!
+//! - [`cluster_offsets`] (default): every block point is moved by its predicted offset to
+//!   its block's centre; moved points pile up at the centres, so peaks of their density,
+//!   thinned by non-maximum suppression, are the blocks, and every moved point joins the
+//!   nearest peak.
+//! - [`cluster`] (FPCC's inference): centres are points with a high centre score, thinned
+//!   by greedy 3D non-maximum suppression; every block point joins the centre nearest in
+//!   embedding space among the centres within a 3D radius.
 
+use super::{Clustering, SegmentConfig};
 use glam::Vec3;
+
+/// Instances of a tile by the method and thresholds of `config`.
+pub fn instances(o: &TileOutputs, config: &SegmentConfig) -> (Vec<i32>, Vec<Vec3>) {
+    match config.clustering {
+        Clustering::Offset => cluster_offsets(o, &VoteParams::of(config)),
+        Clustering::Embedding => cluster(o, &ClusterParams::of(config)),
+    }
+}
+
+impl VoteParams {
+    /// The offset-voting thresholds of a model config.
+    pub fn of(c: &SegmentConfig) -> VoteParams {
+        VoteParams { radius: c.vote_radius_h as f32, min_density: c.vote_min_density, nms: c.vote_nms_h as f32, join: c.vote_join_h as f32 }
+    }
+}
+
+impl ClusterParams {
+    /// FPCC's thresholds of a model config.
+    pub fn of(c: &SegmentConfig) -> ClusterParams {
+        ClusterParams {
+            centre_threshold: c.centre_threshold,
+            nms_radius: c.nms_radius_h as f32,
+            join_radius: c.join_radius_h as f32,
+            join_embedding: c.join_embedding,
+        }
+    }
+}
 
 /// Per-point network outputs of one tile.
 pub struct TileOutputs<'a> {
@@ -16,6 +50,83 @@ pub struct TileOutputs<'a> {
     pub embedding: &'a [f32],
     /// Embedding dimension.
     pub dim: usize,
+    /// Predicted offset to the block centre, 3 per point (may be empty for [`cluster`]).
+    pub offset: &'a [f32],
+}
+
+/// Offset-voting thresholds (radii in reference heights).
+#[derive(Clone, Copy, Debug)]
+pub struct VoteParams {
+    /// Moved points within this radius count to a point's density.
+    pub radius: f32,
+    /// A peak needs at least this density.
+    pub min_density: usize,
+    /// Peaks closer than this are one block.
+    pub nms: f32,
+    /// A moved point joins the nearest peak within this distance.
+    pub join: f32,
+}
+
+/// Instance of every point (index into the returned centres, −1 none) and the centres
+/// (tile-local), by offset voting.
+pub fn cluster_offsets(o: &TileOutputs, p: &VoteParams) -> (Vec<i32>, Vec<Vec3>) {
+    let n = o.local.len();
+    let members: Vec<usize> = (0..n).filter(|&i| o.block[i] > 0.5 && o.offset.len() >= 3 * (i + 1)).collect();
+    let moved: Vec<Vec3> = members.iter().map(|&i| o.local[i] + Vec3::from_slice(&o.offset[3 * i..3 * i + 3])).collect();
+    // Density of moved points by a uniform grid of cell = radius (neighbour cells only).
+    let r2 = p.radius * p.radius;
+    let cell = |v: Vec3| ((v / p.radius.max(1e-3)).floor()).as_ivec3();
+    let mut grid: std::collections::HashMap<glam::IVec3, Vec<u32>> = std::collections::HashMap::new();
+    for (k, v) in moved.iter().enumerate() {
+        grid.entry(cell(*v)).or_default().push(k as u32);
+    }
+    let density: Vec<usize> = moved
+        .iter()
+        .map(|v| {
+            let c = cell(*v);
+            let mut count = 0;
+            for dz in -1..=1 {
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        if let Some(list) = grid.get(&(c + glam::IVec3::new(dx, dy, dz))) {
+                            count += list.iter().filter(|&&j| moved[j as usize].distance_squared(*v) <= r2).count();
+                        }
+                    }
+                }
+            }
+            count
+        })
+        .collect();
+    let mut order: Vec<usize> = (0..moved.len()).filter(|&k| density[k] >= p.min_density).collect();
+    order.sort_by(|&a, &b| density[b].cmp(&density[a]).then(a.cmp(&b)));
+    let nms2 = p.nms * p.nms;
+    let mut peaks: Vec<Vec3> = Vec::new();
+    for k in order {
+        if peaks.iter().all(|c| c.distance_squared(moved[k]) > nms2) {
+            peaks.push(moved[k]);
+        }
+    }
+    // Each peak moves to the mean of the moved points around it (one mean-shift step).
+    let peaks: Vec<Vec3> = peaks
+        .iter()
+        .map(|c| {
+            let (sum, count) = moved.iter().filter(|v| v.distance_squared(*c) <= 4.0 * r2).fold((Vec3::ZERO, 0), |(s, n), v| (s + *v, n + 1));
+            if count > 0 { sum / count as f32 } else { *c }
+        })
+        .collect();
+    let join2 = p.join * p.join;
+    let mut labels = vec![-1i32; n];
+    for (k, &i) in members.iter().enumerate() {
+        let mut best = (join2, -1i32);
+        for (c, peak) in peaks.iter().enumerate() {
+            let d = peak.distance_squared(moved[k]);
+            if d <= best.0 {
+                best = (d, c as i32);
+            }
+        }
+        labels[i] = best.1;
+    }
+    (labels, peaks)
 }
 
 /// Clustering thresholds (3D radii in reference heights).
@@ -31,8 +142,9 @@ pub struct ClusterParams {
     pub join_embedding: f32,
 }
 
-/// Instance of every point: the index of its centre in the returned centre list, or −1.
-pub fn cluster(o: &TileOutputs, p: &ClusterParams) -> (Vec<i32>, Vec<usize>) {
+/// Instance of every point (index into the returned centres, −1 none) and the centres
+/// (tile-local), by FPCC's centre score and embedding.
+pub fn cluster(o: &TileOutputs, p: &ClusterParams) -> (Vec<i32>, Vec<Vec3>) {
     let n = o.local.len();
     let mut order: Vec<usize> = (0..n).filter(|&i| o.block[i] > 0.5 && o.score[i] > p.centre_threshold).collect();
     order.sort_by(|&a, &b| o.score[b].total_cmp(&o.score[a]).then(a.cmp(&b)));
@@ -63,7 +175,7 @@ pub fn cluster(o: &TileOutputs, p: &ClusterParams) -> (Vec<i32>, Vec<usize>) {
             if best.0 < p.join_embedding { best.1 } else { -1 }
         })
         .collect();
-    (labels, centres)
+    (labels, centres.iter().map(|&c| o.local[c]).collect())
 }
 
 /// Greedy one-to-one matching of predicted and truth instances at IoU ≥ 0.5 over the
@@ -123,11 +235,36 @@ mod tests {
             }
         }
         let block = vec![1.0; local.len()];
-        let o = TileOutputs { local: &local, score: &score, block: &block, embedding: &emb, dim: 2 };
+        let o = TileOutputs { local: &local, score: &score, block: &block, embedding: &emb, dim: 2, offset: &[] };
         let p = ClusterParams { centre_threshold: 0.6, nms_radius: 0.5, join_radius: 1.0, join_embedding: 1.0 };
         let (labels, centres) = cluster(&o, &p);
         assert_eq!(centres.len(), 2);
         let truth: Vec<i32> = (0..100).map(|i| 1 + i / 50).collect();
+        assert_eq!(match_instances(&labels, &truth, 10), (2, 2, 2));
+    }
+
+    #[test]
+    fn offsets_pointing_at_two_centres_make_two_instances() {
+        let mut local = Vec::new();
+        let mut offset = Vec::new();
+        for b in 0..2 {
+            let centre = Vec3::new(b as f32 * 0.8, 0.0, 0.0);
+            for i in 0..60 {
+                let a = i as f32 * 0.7;
+                let p = centre + Vec3::new(a.cos(), a.sin(), (i % 5) as f32 * 0.1 - 0.2) * 0.4;
+                local.push(p);
+                let d = centre - p + Vec3::splat(((i % 3) as f32 - 1.0) * 0.01);
+                offset.extend_from_slice(&[d.x, d.y, d.z]);
+            }
+        }
+        let n = local.len();
+        let (score, block) = (vec![0.0; n], vec![1.0; n]);
+        let o = TileOutputs { local: &local, score: &score, block: &block, embedding: &[], dim: 0, offset: &offset };
+        let p = VoteParams { radius: 0.1, min_density: 10, nms: 0.3, join: 0.35 };
+        let (labels, centres) = cluster_offsets(&o, &p);
+        assert_eq!(centres.len(), 2);
+        assert!(centres.iter().any(|c| c.distance(Vec3::ZERO) < 0.05) && centres.iter().any(|c| c.distance(Vec3::X * 0.8) < 0.05));
+        let truth: Vec<i32> = (0..120).map(|i| 1 + i / 60).collect();
         assert_eq!(match_instances(&labels, &truth, 10), (2, 2, 2));
     }
 }

@@ -12,6 +12,17 @@ pub enum Backbone {
     PointNet,
 }
 
+/// How instances are formed from the network's outputs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Clustering {
+    /// Every block point is moved by its predicted offset to the block centre; the moved
+    /// points are grouped around density peaks (PointGroup-style voting).
+    Offset,
+    /// FPCC: centre-score peaks thinned by NMS, points joined by embedding distance.
+    Embedding,
+}
+
 /// Everything that defines a model besides its weights.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -20,6 +31,9 @@ pub struct SegmentConfig {
     pub backbone: Backbone,
     /// Neighbours per point in the EdgeConv graph.
     pub k: usize,
+    /// The second and third EdgeConv layers see every `dilation`-th of the `k · dilation`
+    /// nearest points (a dilated graph: a wider view at the same cost).
+    pub dilation: usize,
     /// Points sampled per tile.
     pub points_per_tile: usize,
     /// Tile side as a multiple of the reference block height.
@@ -43,6 +57,18 @@ pub struct SegmentConfig {
     pub centre_threshold: f32,
     /// Inference: NMS radius between centres, × reference height.
     pub nms_radius_h: f64,
+    /// Inference: how instances are formed.
+    pub clustering: Clustering,
+    /// Offset clustering: moved points within this radius (× height) count to a point's density.
+    pub vote_radius_h: f64,
+    /// Offset clustering: a peak needs at least this many moved points within the vote radius.
+    pub vote_min_density: usize,
+    /// Offset clustering: peaks closer than this (× height) are one block.
+    pub vote_nms_h: f64,
+    /// Offset clustering: a moved point joins the nearest peak within this (× height).
+    pub vote_join_h: f64,
+    /// Weight of the offset loss.
+    pub offset_weight: f64,
     /// Inference: a point joins a centre within this 3D distance (× reference height).
     pub join_radius_h: f64,
     /// Inference: … and within this embedding distance (squared).
@@ -54,6 +80,7 @@ impl Default for SegmentConfig {
         SegmentConfig {
             backbone: Backbone::EdgeConv,
             k: 16,
+            dilation: 4,
             points_per_tile: 2048,
             tile_size_h: 3.0,
             tile_overlap_h: 1.0,
@@ -65,6 +92,12 @@ impl Default for SegmentConfig {
             score_radius_h: 0.5,
             centre_threshold: 0.6,
             nms_radius_h: 0.4,
+            clustering: Clustering::Offset,
+            vote_radius_h: 0.1,
+            vote_min_density: 10,
+            vote_nms_h: 0.3,
+            vote_join_h: 0.35,
+            offset_weight: 2.0,
             join_radius_h: 0.8,
             join_embedding: 1.0,
         }

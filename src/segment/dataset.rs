@@ -1,6 +1,6 @@
 //! Training tiles from `blockscan synth` scenes: each tile's sample with its targets —
 //! the instance of every point, the centre score s* = clip(1 − (d/r)², 0, 1) and the
-//! block/ground flag.
+//! block/ground flag and the offset to the block centre.
 
 use super::SegmentConfig;
 use super::tiles::{TileSample, sample_tile, tile_indices};
@@ -24,6 +24,9 @@ pub struct TrainTile {
     pub instance: Vec<i32>,
     /// Centre-score target of each sampled point.
     pub score: Vec<f32>,
+    /// Offset (x, y, z) from each sampled point to its block centre, / reference height;
+    /// zero for ground.
+    pub offset: Vec<f32>,
 }
 
 /// The points of one scene with their truth, in scene-local coordinates.
@@ -71,7 +74,7 @@ pub fn scene_tiles(scene: &LabelledScene, config: &SegmentConfig, seed: u64) -> 
         .filter(|(_, t)| t.len() >= config.points_per_tile / 4)
         .map(|(ti, t)| {
             let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (ti as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-            let sample = sample_tile(&scene.points, &|i| scene.sensor[i], t, config.points_per_tile, config.k, h, &mut rng);
+            let sample = sample_tile(&scene.points, &|i| scene.sensor[i], t, config.points_per_tile, config.k * config.dilation.max(1), h, &mut rng);
             let instance: Vec<i32> = sample.source.iter().map(|&i| scene.instance[i as usize]).collect();
             let score = sample
                 .source
@@ -85,7 +88,15 @@ pub fn scene_tiles(scene: &LabelledScene, config: &SegmentConfig, seed: u64) -> 
                     _ => 0.0,
                 })
                 .collect();
-            TrainTile { sample, instance, score }
+            let mut offset = Vec::with_capacity(3 * instance.len());
+            for (&i, &id) in sample.source.iter().zip(&instance) {
+                let d = match scene.centres.get(&id) {
+                    Some(c) if id > 0 => (*c - scene.points[i as usize]) / h,
+                    _ => Vec3::ZERO,
+                };
+                offset.extend_from_slice(&[d.x, d.y, d.z]);
+            }
+            TrainTile { sample, instance, score, offset }
         })
         .collect()
 }

@@ -1,5 +1,5 @@
 //! Segmentation of whole surveys: overlapping tiles, each sampled and run through the
-//! network, instances found per tile (centre NMS, embedding join), labels carried to the
+//! network, instances found per tile (offset voting, or FPCC's centre NMS and embedding join), labels carried to the
 //! tile's unsampled points by their nearest sampled neighbour, and instances merged across
 //! overlaps. A tile keeps only the instances whose centre lies in its core (the tile less
 //! half the overlap on each side), so every block is owned by one tile; points claimed by
@@ -7,13 +7,13 @@
 //! one tile at a time, so 10M+ point surveys fit.
 
 use super::SegmentConfig;
-use super::cluster::{ClusterParams, TileOutputs, cluster};
-use super::model::SegmentNet;
+use super::cluster::{TileOutputs, instances};
+use super::model::{Graphs, SegmentNet};
 use super::tiles::{sample_tile, tiles as make_tiles};
 use super::train::{CONFIG_FILE, WEIGHTS_FILE};
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
-use burn::tensor::{Device, Int, Tensor, TensorData};
+use burn::tensor::{Device, Tensor, TensorData};
 use glam::Vec3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -73,12 +73,6 @@ impl Segmenter {
         let h = c.ref_height_m as f32;
         let (size, overlap) = (c.tile_size_h as f32 * h, c.tile_overlap_h as f32 * h);
         let tiles = make_tiles(points, size, overlap);
-        let params = ClusterParams {
-            centre_threshold: c.centre_threshold,
-            nms_radius: c.nms_radius_h as f32,
-            join_radius: c.join_radius_h as f32,
-            join_embedding: c.join_embedding,
-        };
         // Candidate instances: (owner score = points, global point indices).
         let mut candidates: Vec<Vec<u32>> = Vec::new();
         let (mut max_score, mut block_points, mut sampled, mut centre_count) = (0.0f32, 0usize, 0usize, 0usize);
@@ -92,27 +86,25 @@ impl Segmenter {
                 continue;
             }
             let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (t as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-            let sample = sample_tile(points, &|i| sensor.get(i).copied().unwrap_or(2), tile, c.points_per_tile, c.k, h, &mut rng);
+            let sample = sample_tile(points, &|i| sensor.get(i).copied().unwrap_or(2), tile, c.points_per_tile, c.k * c.dilation.max(1), h, &mut rng);
             let n = c.points_per_tile;
             let x = Tensor::<2>::from_data(TensorData::new(sample.inputs.clone(), [n, SegmentConfig::INPUTS]), &self.device);
-            let nbr: Vec<i64> = sample.knn.iter().map(|&j| j as i64).collect();
-            let len = nbr.len();
-            let nbr = Tensor::<1, Int>::from_data(TensorData::new(nbr, [len]), &self.device);
-            let out = self.model.forward(x, nbr, 1, c.k);
+            let (near, wide) = sample.graphs(c.k, c.dilation, 0);
+            let out = self.model.forward(x, &Graphs::new(near, wide, &self.device), 1, c.k);
             let score: Vec<f32> = out.score.into_data().try_to_vec::<f32>().unwrap_or_default();
             let block: Vec<f32> = burn::tensor::activation::sigmoid(out.block_logit).into_data().try_to_vec::<f32>().unwrap_or_default();
             let emb: Vec<f32> = out.embedding.into_data().try_to_vec::<f32>().unwrap_or_default();
-            if score.len() != n || block.len() != n || emb.len() != n * c.embed_dim {
+            let off: Vec<f32> = out.offset.into_data().try_to_vec::<f32>().unwrap_or_default();
+            if score.len() != n || block.len() != n || emb.len() != n * c.embed_dim || off.len() != 3 * n {
                 bail!("the network returned outputs of the wrong size");
             }
-            let o = TileOutputs { local: &sample.local, score: &score, block: &block, embedding: &emb, dim: c.embed_dim };
-            let (labels, centres) = cluster(&o, &params);
+            let o = TileOutputs { local: &sample.local, score: &score, block: &block, embedding: &emb, dim: c.embed_dim, offset: &off };
+            let (labels, centres) = instances(&o, c);
             max_score = score.iter().copied().fold(max_score, f32::max);
             block_points += block.iter().filter(|&&b| b > 0.5).count();
             sampled += n;
             centre_count += centres.len();
-            let owned: Vec<bool> =
-                centres.iter().map(|&ci| square.core_contains(points[sample.source[ci] as usize], 0.5 * overlap)).collect();
+            let owned: Vec<bool> = centres.iter().map(|&lc| square.core_contains(sample.centre + lc * h, 0.5 * overlap)).collect();
             // Carry labels to every point of the tile: nearest sampled point.
             let mut members: Vec<Vec<u32>> = vec![Vec::new(); centres.len()];
             for &gi in tile.iter() {

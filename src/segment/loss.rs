@@ -1,7 +1,8 @@
 //! FPCC's losses: the pair embedding loss L_sim (pull points of one block together,
 //! push nearby blocks apart, weighted by the centre-score targets), smooth-L1 on the
 //! centre score, plus a block-vs-ground cross-entropy (our addition: FPCC has no ground).
-//! L = L_sim + 3 · L_centre + L_ground.
+//! and a smooth-L1 offset loss on block points (PointGroup-style voting; not in FPCC).
+//! L = L_sim + 3 · L_centre + L_ground + w · L_offset.
 
 use super::SegmentConfig;
 use super::dataset::TrainTile;
@@ -24,20 +25,30 @@ pub struct BatchTargets {
     pub push: Tensor<1>,
     /// A = clip(s*_i + s*_j, 0, 1).
     pub weight: Tensor<1>,
+    /// Offset target per point, `[B·N, 3]` (rotated like the inputs).
+    pub offset: Tensor<2>,
+    /// Weight of the offset loss.
+    pub offset_weight: f64,
     /// Pairs per point.
     pub pairs_per_point: usize,
 }
 
 /// Samples pairs for a batch of tiles (half from the kNN graph, half random partners
-/// within the push radius where possible) and builds the target tensors.
-pub fn batch_targets(tiles: &[&TrainTile], config: &SegmentConfig, rng: &mut impl Rng, device: &Device) -> BatchTargets {
+/// within the push radius where possible) and builds the target tensors. `rotations`
+/// holds the (sin, cos) each tile's inputs were turned by about the vertical.
+pub fn batch_targets(tiles: &[&TrainTile], rotations: &[(f32, f32)], config: &SegmentConfig, rng: &mut impl Rng, device: &Device) -> BatchTargets {
     let n = config.points_per_tile;
     let p = config.pairs_per_point.max(2);
     let push_r2 = (config.push_radius_h * config.push_radius_h) as f32;
     let (mut score, mut block) = (Vec::new(), Vec::new());
     let (mut partner, mut same, mut push, mut weight) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut offset = Vec::with_capacity(3 * n * tiles.len());
     for (t, tile) in tiles.iter().enumerate() {
         let base = (t * n) as i64;
+        let (s, c) = rotations.get(t).copied().unwrap_or((0.0, 1.0));
+        for d in tile.offset.chunks(3) {
+            offset.extend_from_slice(&[c * d[0] - s * d[1], s * d[0] + c * d[1], d[2]]);
+        }
         for i in 0..n {
             score.push(tile.score[i]);
             block.push((tile.instance[i] > 0) as i32 as f32);
@@ -46,7 +57,7 @@ pub fn batch_targets(tiles: &[&TrainTile], config: &SegmentConfig, rng: &mut imp
             let k = config.k;
             for q in 0..p {
                 let j = if q < p / 2 && k > 0 {
-                    tile.sample.knn[i * k + rng.random_range(0..k)] as usize
+                    tile.sample.knn[i * tile.sample.knn_per_point + rng.random_range(0..k.min(tile.sample.knn_per_point))] as usize
                 } else {
                     let mut j = rng.random_range(0..n);
                     for _ in 0..4 {
@@ -72,7 +83,10 @@ pub fn batch_targets(tiles: &[&TrainTile], config: &SegmentConfig, rng: &mut imp
         Tensor::<1>::from_data(TensorData::new(v, [len]), device)
     };
     let len = partner.len();
+    let rows = offset.len() / 3;
     BatchTargets {
+        offset: Tensor::<2>::from_data(TensorData::new(offset, [rows, 3]), device),
+        offset_weight: config.offset_weight,
         score: f1(score),
         block: f1(block),
         partner: Tensor::<1, Int>::from_data(TensorData::new(partner, [len]), device),
@@ -93,6 +107,8 @@ pub struct Losses {
     pub centre: Tensor<1>,
     /// Block-vs-ground loss.
     pub ground: Tensor<1>,
+    /// Offset loss (block points).
+    pub offset: Tensor<1>,
 }
 
 /// Computes the losses of a batch.
@@ -110,6 +126,11 @@ pub fn losses(out: &Outputs, t: &BatchTargets) -> Losses {
     let y = t.block.clone();
     let l = out.block_logit.clone();
     let ground = (y.clone().mul(log_sigmoid(l.clone())) + y.neg().add_scalar(1.0).mul(log_sigmoid(l.neg()))).neg().mean();
-    let total = sim.clone() + centre.clone().mul_scalar(3.0) + ground.clone();
-    Losses { total, sim, centre, ground }
+    // Smooth-L1 (Huber, δ = 1) summed over x, y, z, averaged over block points.
+    let a = (out.offset.clone() - t.offset.clone()).abs();
+    let q = a.clone().clamp_max(1.0);
+    let huber = (q.clone().powi_scalar(2).mul_scalar(0.5) + a - q).sum_dim(1).reshape([m]);
+    let offset = huber.mul(t.block.clone()).sum().div(t.block.clone().sum().add_scalar(1.0));
+    let total = sim.clone() + centre.clone().mul_scalar(3.0) + ground.clone() + offset.clone().mul_scalar(t.offset_weight);
+    Losses { total, sim, centre, ground, offset }
 }

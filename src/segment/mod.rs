@@ -1,12 +1,13 @@
 //! Instance segmentation of interlocked blocks: an FPCC-style network (centre score and
-//! per-point embedding heads, plus a block/ground head) on spatial tiles in tile-local
+//! per-point embedding heads, plus block/ground and centre-offset heads) on spatial tiles in tile-local
 //! coordinates, trained on `blockscan synth` scenes.
 //!
 //! Flow: [`tiles`] (plan tiles with overlap, fixed-size samples, kNN graphs) →
 //! [`dataset`] (synthetic scenes → tiles with targets) → [`model`] (EdgeConv or PointNet
 //! backbone, heads) → [`loss`] (FPCC's pair embedding loss + smooth-L1 centre loss +
-//! ground BCE) → [`train`] (Adam, checkpoints, validation P/R) and [`cluster`] (centres by
-//! score and NMS, points to the nearest centre in embedding space).
+//! ground BCE + smooth-L1 offsets) → [`train`] (Adam, checkpoints, validation P/R) and
+//! [`cluster`] (points moved by their offsets grouped around density peaks, or FPCC's
+//! centres by score and NMS with points joined in embedding space).
 
 pub mod classical;
 pub mod cluster;
@@ -23,4 +24,4 @@ pub mod model;
 #[cfg(feature = "learn")]
 pub mod train;
 
-pub use config::{Backbone, SegmentConfig};
+pub use config::{Backbone, Clustering, SegmentConfig};

@@ -1,9 +1,9 @@
 //! The network: a point-feature backbone (EdgeConv as in DGCNN/FPCC, or PointNet-style
 //! shared MLPs), a global max-pooled context, and three heads per point — centre score
-//! (sigmoid), block-vs-ground logit and embedding.
+//! (sigmoid), block-vs-ground logit, embedding and the offset to the block centre.
 //!
 //! Tensors are flattened over the batch: a batch of B tiles of N points is `[B·N, C]`,
-//! and the kNN graph is a list of `B·N·k` row indices into it.
+//! and each kNN graph is a list of `B·N·k` row indices into it.
 
 use super::{Backbone, SegmentConfig};
 use burn::module::Module;
@@ -38,6 +38,26 @@ impl EdgeConv {
     }
 }
 
+/// The two neighbourhood graphs of a flattened batch: the nearest `k` points (first
+/// EdgeConv layer) and a dilated graph (later layers).
+pub struct Graphs {
+    /// `B·N·k` row indices of the nearest neighbours.
+    pub near: Tensor<1, Int>,
+    /// `B·N·k` row indices of the dilated neighbours.
+    pub wide: Tensor<1, Int>,
+}
+
+impl Graphs {
+    /// Graphs from flattened row indices.
+    pub fn new(near: Vec<i64>, wide: Vec<i64>, device: &Device) -> Graphs {
+        let (a, b) = (near.len(), wide.len());
+        Graphs {
+            near: Tensor::<1, Int>::from_data(burn::tensor::TensorData::new(near, [a]), device),
+            wide: Tensor::<1, Int>::from_data(burn::tensor::TensorData::new(wide, [b]), device),
+        }
+    }
+}
+
 /// Outputs for a flattened batch.
 pub struct Outputs {
     /// Centre score in (0, 1), `[B·N]`.
@@ -46,6 +66,8 @@ pub struct Outputs {
     pub block_logit: Tensor<1>,
     /// Embedding, `[B·N, E]`.
     pub embedding: Tensor<2>,
+    /// Offset from the point to its block's centre, tile-local units (/ height), `[B·N, 3]`.
+    pub offset: Tensor<2>,
 }
 
 /// The segmentation network.
@@ -59,6 +81,7 @@ pub struct SegmentNet {
     score: Linear,
     block: Linear,
     embed: Linear,
+    offset: Linear,
 }
 
 impl SegmentNet {
@@ -82,12 +105,13 @@ impl SegmentNet {
             score: LinearConfig::new(2 * w, 1).init(device),
             block: LinearConfig::new(2 * w, 1).init(device),
             embed: LinearConfig::new(2 * w, config.embed_dim).init(device),
+            offset: LinearConfig::new(2 * w, 3).init(device),
         }
     }
 
-    /// Runs a batch of `tiles` tiles: `x` is `[tiles·N, INPUTS]`, `neighbours` the
-    /// flattened kNN rows (`k` per point; unused by the PointNet backbone).
-    pub fn forward(&self, x: Tensor<2>, neighbours: Tensor<1, Int>, tiles: usize, k: usize) -> Outputs {
+    /// Runs a batch of `tiles` tiles: `x` is `[tiles·N, INPUTS]`, `graphs` the flattened
+    /// kNN rows (`k` per point; unused by the PointNet backbone).
+    pub fn forward(&self, x: Tensor<2>, graphs: &Graphs, tiles: usize, k: usize) -> Outputs {
         let m = x.dims()[0];
         let n = m / tiles.max(1);
         let mut features = Vec::new();
@@ -98,8 +122,9 @@ impl SegmentNet {
                 features.push(h.clone());
             }
         } else {
-            for layer in &self.edge {
-                h = layer.forward(h, neighbours.clone(), k);
+            for (i, layer) in self.edge.iter().enumerate() {
+                let g = if i == 0 { &graphs.near } else { &graphs.wide };
+                h = layer.forward(h, g.clone(), k);
                 features.push(h.clone());
             }
         }
@@ -112,7 +137,8 @@ impl SegmentNet {
         Outputs {
             score: sigmoid(self.score.forward(f.clone())).reshape([m]),
             block_logit: self.block.forward(f.clone()).reshape([m]),
-            embedding: self.embed.forward(f),
+            embedding: self.embed.forward(f.clone()),
+            offset: self.offset.forward(f),
         }
     }
 }

@@ -90,13 +90,33 @@ pub struct TileSample {
     pub inputs: Vec<f32>,
     /// The tile centre (source frame) subtracted from the points.
     pub centre: Vec3,
-    /// `k` neighbours of each point (indices into this sample, the point itself excluded).
+    /// Nearest neighbours of each point, nearest first (indices into this sample, the
+    /// point itself excluded), [`Self::knn_per_point`] per point.
     pub knn: Vec<u32>,
+    /// Neighbours listed per point.
+    pub knn_per_point: usize,
+}
+
+impl TileSample {
+    /// The EdgeConv graphs as flattened row indices offset by `base`: the `k` nearest of
+    /// each point, and every `dilation`-th of its `k · dilation` nearest.
+    pub fn graphs(&self, k: usize, dilation: usize, base: i64) -> (Vec<i64>, Vec<i64>) {
+        let w = self.knn_per_point.max(1);
+        let d = dilation.max(1);
+        let (mut near, mut wide) = (Vec::with_capacity(self.local.len() * k), Vec::with_capacity(self.local.len() * k));
+        for row in self.knn.chunks(w) {
+            for m in 0..k {
+                near.push(base + row[m.min(w - 1)] as i64);
+                wide.push(base + row[(m * d).min(w - 1)] as i64);
+            }
+        }
+        (near, wide)
+    }
 }
 
 /// Samples `n` of a tile's points (without replacement when it has enough, else every
 /// point and then repeats), centres them on the tile's mean, scales by `ref_height` and
-/// builds the kNN graph. `sensor_of(i)` is 0 for UAV, 1 for MBES, other for neither.
+/// builds the kNN graph (`k` neighbours per point). `sensor_of(i)` is 0 for UAV, 1 for MBES, other for neither.
 pub fn sample_tile(
     points: &[Vec3],
     sensor_of: &dyn Fn(usize) -> i32,
@@ -133,7 +153,7 @@ pub fn sample_tile(
         inputs.extend_from_slice(&[p.x, p.y, p.z, (s == 0) as i32 as f32, (s == 1) as i32 as f32]);
     }
     let knn = knn(&local, k);
-    TileSample { source, local, inputs, centre, knn }
+    TileSample { source, local, inputs, centre, knn, knn_per_point: k }
 }
 
 /// The `k` nearest neighbours of every point (brute force; tiles are small), the point

@@ -1,16 +1,17 @@
-//! Training on synthetic scenes: Adam, random rotations about the vertical, a checkpoint
+//! Training on synthetic scenes: Adam with a cosine learning-rate decay, random rotations about the vertical, a checkpoint
 //! after every epoch (resumable), the config saved beside the weights, and validation
 //! precision / recall (IoU ≥ 0.5 per tile) per epoch.
 
 use super::SegmentConfig;
-use super::cluster::{ClusterParams, TileOutputs, cluster, match_instances};
+use super::cluster::{TileOutputs, instances, match_instances};
+use super::Clustering;
 use super::dataset::{TrainTile, load_set};
 use super::loss::{batch_targets, losses};
-use super::model::SegmentNet;
+use super::model::{Graphs, SegmentNet};
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
-use burn::tensor::{Device, Int, Tensor, TensorData};
+use burn::tensor::{Device, Tensor, TensorData};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -57,6 +58,9 @@ pub struct EpochRecord {
     pub centre: f64,
     /// Mean ground loss.
     pub ground: f64,
+    /// Mean offset loss.
+    #[serde(default)]
+    pub offset: f64,
     /// Validation precision at IoU 0.5 (per tile).
     pub val_precision: f64,
     /// Validation recall at IoU 0.5 (per tile).
@@ -82,99 +86,130 @@ fn manifest_path(data: &Path) -> PathBuf {
     if data.is_dir() { data.join("manifest.json") } else { data.to_path_buf() }
 }
 
-/// Flattened inputs of a batch, rotated about the vertical by a random angle per tile.
-fn batch_inputs(tiles: &[&TrainTile], config: &SegmentConfig, rng: Option<&mut ChaCha8Rng>, device: &Device) -> (Tensor<2>, Tensor<1, Int>) {
+/// Flattened inputs of a batch, rotated about the vertical by a random angle per tile
+/// (returned as (sin, cos) per tile).
+fn batch_inputs(tiles: &[&TrainTile], config: &SegmentConfig, rng: Option<&mut ChaCha8Rng>, device: &Device) -> (Tensor<2>, Graphs, Vec<(f32, f32)>) {
     let n = config.points_per_tile;
     let c = SegmentConfig::INPUTS;
     let mut x = Vec::with_capacity(tiles.len() * n * c);
-    let mut nbr = Vec::with_capacity(tiles.len() * n * config.k);
+    let (mut near, mut wide) = (Vec::with_capacity(tiles.len() * n * config.k), Vec::with_capacity(tiles.len() * n * config.k));
     let mut rng = rng;
+    let mut rotations = Vec::with_capacity(tiles.len());
     for (t, tile) in tiles.iter().enumerate() {
         let (s, co) = match rng.as_deref_mut() {
             Some(r) => r.random_range(0.0..std::f32::consts::TAU).sin_cos(),
             None => (0.0, 1.0),
         };
+        rotations.push((s, co));
         for row in tile.sample.inputs.chunks(c) {
             let (px, py) = (row[0], row[1]);
             x.extend_from_slice(&[co * px - s * py, s * px + co * py]);
             x.extend_from_slice(&row[2..]);
         }
-        nbr.extend(tile.sample.knn.iter().map(|&j| (t * n) as i64 + j as i64));
+        let (a, b) = tile.sample.graphs(config.k, config.dilation, (t * n) as i64);
+        near.extend(a);
+        wide.extend(b);
     }
     let rows = tiles.len() * n;
-    let len = nbr.len();
-    (
-        Tensor::<2>::from_data(TensorData::new(x, [rows, c]), device),
-        Tensor::<1, Int>::from_data(TensorData::new(nbr, [len]), device),
-    )
+    (Tensor::<2>::from_data(TensorData::new(x, [rows, c]), device), Graphs::new(near, wide, device), rotations)
 }
 
-/// Inference thresholds tried by [`validate`]: centre score × NMS radius (× height).
+/// Thresholds tried by [`validate`]: FPCC's centre score × NMS radius (× height), and
+/// offset voting's minimum density × NMS radius × join radius (× height).
 const CENTRE_THRESHOLDS: [f32; 6] = [0.15, 0.2, 0.3, 0.4, 0.5, 0.6];
 const NMS_RADII: [f64; 3] = [0.4, 0.6, 0.8];
+const VOTE_MIN_DENSITIES: [usize; 4] = [5, 10, 20, 40];
+const VOTE_NMS: [f64; 3] = [0.2, 0.3, 0.45];
+const VOTE_JOIN: [f64; 2] = [0.35, 0.5];
 
 /// Validation figures with the clustering thresholds that gave them.
-#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct Validation {
     /// Precision at IoU 0.5 over tiles (instances of ≥ 20 sampled points).
     pub precision: f64,
     /// Recall likewise.
     pub recall: f64,
-    /// Centre-score threshold chosen.
-    pub centre_threshold: f32,
-    /// NMS radius chosen (× reference height).
-    pub nms_radius_h: f64,
+    /// The config with the thresholds chosen.
+    pub config: SegmentConfig,
 }
 
-/// Runs the model on validation tiles and picks the centre threshold and NMS radius with
-/// the best F1 (precision / recall at IoU ≥ 0.5 per tile, instances of ≥ 20 points).
+/// Network outputs of one tile: centre score, block probability, embedding, offsets.
+type TileRun = (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>);
+
+/// Runs the model on validation tiles and picks the clustering thresholds with the best
+/// F1 (precision / recall at IoU ≥ 0.5 per tile, instances of ≥ 20 points).
 pub fn validate(model: &SegmentNet, tiles: &[TrainTile], config: &SegmentConfig, device: &Device) -> Validation {
     let n = config.points_per_tile;
     let e = config.embed_dim;
-    let mut outputs: Vec<(Vec<f32>, Vec<f32>, Vec<f32>)> = Vec::new();
+    let mut outputs: Vec<TileRun> = Vec::new();
     for chunk in tiles.chunks(4) {
         let refs: Vec<&TrainTile> = chunk.iter().collect();
-        let (x, nbr) = batch_inputs(&refs, config, None, device);
-        let out = model.forward(x, nbr, refs.len(), config.k);
+        let (x, graphs, _) = batch_inputs(&refs, config, None, device);
+        let out = model.forward(x, &graphs, refs.len(), config.k);
         let score: Vec<f32> = out.score.into_data().try_to_vec::<f32>().unwrap_or_default();
         let block: Vec<f32> = burn::tensor::activation::sigmoid(out.block_logit).into_data().try_to_vec::<f32>().unwrap_or_default();
         let emb: Vec<f32> = out.embedding.into_data().try_to_vec::<f32>().unwrap_or_default();
+        let off: Vec<f32> = out.offset.into_data().try_to_vec::<f32>().unwrap_or_default();
         for t in 0..chunk.len() {
-            if score.len() < (t + 1) * n || emb.len() < (t + 1) * n * e {
-                outputs.push((vec![0.0; n], vec![0.0; n], vec![0.0; n * e]));
+            if score.len() < (t + 1) * n || emb.len() < (t + 1) * n * e || off.len() < (t + 1) * n * 3 {
+                outputs.push((vec![0.0; n], vec![0.0; n], vec![0.0; n * e], vec![0.0; n * 3]));
                 continue;
             }
-            outputs.push((score[t * n..(t + 1) * n].to_vec(), block[t * n..(t + 1) * n].to_vec(), emb[t * n * e..(t + 1) * n * e].to_vec()));
+            outputs.push((
+                score[t * n..(t + 1) * n].to_vec(),
+                block[t * n..(t + 1) * n].to_vec(),
+                emb[t * n * e..(t + 1) * n * e].to_vec(),
+                off[t * n * 3..(t + 1) * n * 3].to_vec(),
+            ));
         }
     }
-    let mut best = Validation { centre_threshold: config.centre_threshold, nms_radius_h: config.nms_radius_h, ..Validation::default() };
+    let mut candidates = Vec::new();
+    match config.clustering {
+        Clustering::Embedding => {
+            for &th in &CENTRE_THRESHOLDS {
+                for &nms in &NMS_RADII {
+                    candidates.push(SegmentConfig { centre_threshold: th, nms_radius_h: nms, ..config.clone() });
+                }
+            }
+        }
+        Clustering::Offset => {
+            for &d in &VOTE_MIN_DENSITIES {
+                for &nms in &VOTE_NMS {
+                    for &join in &VOTE_JOIN {
+                        candidates.push(SegmentConfig { vote_min_density: d, vote_nms_h: nms, vote_join_h: join, ..config.clone() });
+                    }
+                }
+            }
+        }
+    }
+    let mut best = Validation { config: config.clone(), ..Validation::default() };
     let mut best_f1 = -1.0;
-    for &th in &CENTRE_THRESHOLDS {
-        for &nms in &NMS_RADII {
-            let params = ClusterParams {
-                centre_threshold: th,
-                nms_radius: nms as f32,
-                join_radius: config.join_radius_h as f32,
-                join_embedding: config.join_embedding,
-            };
-            let (mut tp, mut np, mut nt) = (0, 0, 0);
-            for (tile, (score, block, emb)) in tiles.iter().zip(&outputs) {
-                let o = TileOutputs { local: &tile.sample.local, score, block, embedding: emb, dim: e };
-                let (labels, _) = cluster(&o, &params);
-                let (a, b, c) = match_instances(&labels, &tile.instance, 20);
-                tp += a;
-                np += b;
-                nt += c;
-            }
-            let (p, r) = (tp as f64 / np.max(1) as f64, tp as f64 / nt.max(1) as f64);
-            let f1 = if p + r > 0.0 { 2.0 * p * r / (p + r) } else { 0.0 };
-            if f1 > best_f1 {
-                best_f1 = f1;
-                best = Validation { precision: p, recall: r, centre_threshold: th, nms_radius_h: nms };
-            }
+    for candidate in candidates {
+        let (mut tp, mut np, mut nt) = (0, 0, 0);
+        for (tile, (score, block, emb, off)) in tiles.iter().zip(&outputs) {
+            let o = TileOutputs { local: &tile.sample.local, score, block, embedding: emb, dim: e, offset: off };
+            let (labels, _) = instances(&o, &candidate);
+            let (a, b, c) = match_instances(&labels, &tile.instance, 20);
+            tp += a;
+            np += b;
+            nt += c;
+        }
+        let (p, r) = (tp as f64 / np.max(1) as f64, tp as f64 / nt.max(1) as f64);
+        let f1 = if p + r > 0.0 { 2.0 * p * r / (p + r) } else { 0.0 };
+        if f1 > best_f1 {
+            best_f1 = f1;
+            best = Validation { precision: p, recall: r, config: candidate };
         }
     }
     best
+}
+
+/// The clustering thresholds of a config, for reports.
+pub fn thresholds(c: &SegmentConfig) -> String {
+    match c.clustering {
+        Clustering::Offset => format!("offset voting: density ≥ {}, NMS {} H, join {} H", c.vote_min_density, c.vote_nms_h, c.vote_join_h),
+        Clustering::Embedding => format!("centre score > {}, NMS {} H", c.centre_threshold, c.nms_radius_h),
+    }
 }
 
 /// Trains (or resumes) a model in `out`; `report` gets a line per epoch.
@@ -236,21 +271,25 @@ pub fn train(config: &SegmentConfig, options: &TrainOptions, out: &Path, resume:
         if options.max_tiles > 0 {
             order.truncate(options.max_tiles);
         }
-        let (mut sum, mut sim, mut centre, mut ground, mut batches) = (0.0, 0.0, 0.0, 0.0, 0usize);
+        // Cosine decay from lr to 5 % of it over the run.
+        let progress = (epoch - 1) as f64 / options.epochs.max(2).saturating_sub(1) as f64;
+        let lr = options.lr * (0.05 + 0.95 * 0.5 * (1.0 + (std::f64::consts::PI * progress).cos()));
+        let (mut sum, mut sim, mut centre, mut ground, mut offset, mut batches) = (0.0, 0.0, 0.0, 0.0, 0.0, 0usize);
         for chunk in order.chunks(options.batch) {
             let tiles: Vec<&TrainTile> = chunk.iter().map(|&i| &train_tiles[i]).collect();
-            let (x, nbr) = batch_inputs(&tiles, &config, Some(&mut rng), &device);
-            let targets = batch_targets(&tiles, &config, &mut rng, &device);
-            let outputs = model.forward(x, nbr, tiles.len(), config.k);
+            let (x, graphs, rotations) = batch_inputs(&tiles, &config, Some(&mut rng), &device);
+            let targets = batch_targets(&tiles, &rotations, &config, &mut rng, &device);
+            let outputs = model.forward(x, &graphs, tiles.len(), config.k);
             let l = losses(&outputs, &targets);
             let scalar = |t: &Tensor<1>| t.clone().into_data().try_to_vec::<f32>().ok().and_then(|v| v.first().copied()).unwrap_or(f32::NAN) as f64;
             sum += scalar(&l.total);
             sim += scalar(&l.sim);
             centre += scalar(&l.centre);
             ground += scalar(&l.ground);
+            offset += scalar(&l.offset);
             batches += 1;
             let grads = GradientsParams::from_grads(l.total.backward(), &model);
-            model = optim.step(options.lr, model, grads);
+            model = optim.step(lr, model, grads);
         }
         let b = batches.max(1) as f64;
         let (p, r) = if val_tiles.is_empty() {
@@ -258,8 +297,7 @@ pub fn train(config: &SegmentConfig, options: &TrainOptions, out: &Path, resume:
         } else {
             // The thresholds that serve the validation scenes best go into the saved config.
             let v = validate(&model.valid(), &val_tiles, &config, &plain);
-            config.centre_threshold = v.centre_threshold;
-            config.nms_radius_h = v.nms_radius_h;
+            config = v.config;
             (v.precision, v.recall)
         };
         let rec = EpochRecord {
@@ -268,21 +306,22 @@ pub fn train(config: &SegmentConfig, options: &TrainOptions, out: &Path, resume:
             sim: sim / b,
             centre: centre / b,
             ground: ground / b,
+            offset: offset / b,
             val_precision: p,
             val_recall: r,
             seconds: t.elapsed().as_secs_f64(),
         };
         report(&format!(
-            "epoch {epoch}/{}: loss {:.4} (sim {:.4}, centre {:.4}, ground {:.4}); validation P {:.1} % R {:.1} % (centre score > {}, NMS {} H); {:.0} s",
+            "epoch {epoch}/{}: loss {:.4} (sim {:.4}, centre {:.4}, ground {:.4}, offset {:.4}); validation P {:.1} % R {:.1} % ({}); {:.0} s",
             options.epochs,
             rec.loss,
             rec.sim,
             rec.centre,
             rec.ground,
+            rec.offset,
             100.0 * p,
             100.0 * r,
-            config.centre_threshold,
-            config.nms_radius_h,
+            thresholds(&config),
             rec.seconds
         ));
         state.history.push(rec);

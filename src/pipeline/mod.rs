@@ -1,7 +1,10 @@
 //! The whole job, one function for the CLI (`blockscan detect`) and the app: survey points
 //! → instance segmentation (the trained network, or the classical baseline) → per segment,
-//! pose and type by PPF + ICP → a plan and per-point labels. Stages report progress and
-//! stop at the next check when `cancel` is set.
+//! pose and type by PPF + ICP → fit-driven refinement ([`refine`]: the posed models
+//! re-assign the points, duplicates go, leftovers are fitted again) → a plan and per-point
+//! labels. Stages report progress and stop at the next check when `cancel` is set.
+
+pub mod refine;
 
 use crate::catalog::Catalog;
 use crate::cli::fit::{FitOptions, Segment, block_of, fit_all, load_models};
@@ -54,6 +57,8 @@ pub struct DetectOptions {
     pub seed: u64,
     /// Segments with fewer points are not fitted.
     pub min_points: usize,
+    /// Fit-driven refinement of the segmentation (`None`: the segments' labels are kept).
+    pub refine: Option<refine::RefineParams>,
 }
 
 /// The pipeline's stages, for progress reports.
@@ -63,6 +68,8 @@ pub enum Stage {
     Segment,
     /// Fitting pose and type per segment.
     Pose,
+    /// Re-assigning points by the fitted blocks.
+    Refine,
 }
 
 /// Time per stage.
@@ -74,6 +81,8 @@ pub struct DetectTimes {
     pub models: Duration,
     /// Pose and type.
     pub pose: Duration,
+    /// Fit-driven refinement.
+    pub refine: Duration,
 }
 
 /// What [`detect`] found.
@@ -166,9 +175,9 @@ pub fn detect(
     progress(Stage::Pose, 1.0);
     let pose_time = t.elapsed();
 
-    let mut plan = Plan::new(scene.origin, catalog_ref);
     let mut skipped = Vec::new();
-    let mut fitted = std::collections::HashSet::new();
+    let mut fitted: Vec<refine::Fitted> = Vec::new();
+    let model_index = |f: &crate::pose::SegmentFit| candidates.iter().position(|m| m.type_name == f.winner().type_name);
     for (seg, fit) in segments.iter().zip(fits) {
         match fit {
             Ok(f) => {
@@ -176,14 +185,56 @@ pub fn detect(
                     skipped.push(format!("segment {} ({} points): {why}", seg.id, seg.points.len()));
                     continue;
                 }
-                plan.blocks.push(block_of(seg.id, &f, scene.origin));
-                fitted.insert(seg.id);
+                if let Some(model) = model_index(&f) {
+                    fitted.push(refine::Fitted { id: seg.id, model, fit: f });
+                }
             }
             Err(e) => skipped.push(format!("segment {} ({} points): {e}", seg.id, seg.points.len())),
         }
     }
+    if cancel.load(Ordering::Relaxed) {
+        bail!("cancelled");
+    }
+
+    let t = Instant::now();
+    let survey = refine::Survey::new(&points, &sensor);
+    let fitted = match (&options.refine, &survey) {
+        (Some(params), Some(survey)) => {
+            progress(Stage::Refine, 0.0);
+            let refit = |pts: &[Vec3], id: i32| -> Option<refine::Fitted> {
+                let mut fp = crate::pose::FitParams::for_sensor(Sensor::Uav);
+                fp.min_points = options.min_points;
+                fp.model = model_params;
+                let seed = options.seed ^ (id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+                let f = crate::pose::fit_segment(pts, None, &candidates, &fp, seed).ok()?;
+                plausible(&f, pts, catalog).ok()?;
+                Some(refine::Fitted { id, model: model_index(&f)?, fit: f })
+            };
+            let (blocks, refined) = refine::refine(survey, &candidates, fitted, &labels, params, &refit);
+            labels = refined;
+            progress(Stage::Refine, 1.0);
+            blocks
+        }
+        _ => fitted,
+    };
+    let refine_time = t.elapsed();
+
+    let mut plan = Plan::new(scene.origin, catalog_ref);
+    let mut counts: std::collections::HashMap<i32, u64> = std::collections::HashMap::new();
+    for &l in &labels {
+        if l >= 0 {
+            *counts.entry(l).or_default() += 1;
+        }
+    }
+    let ids: std::collections::HashSet<i32> = fitted.iter().map(|f| f.id).collect();
+    for f in &fitted {
+        let mut b = block_of(f.id, &f.fit, scene.origin);
+        b.points = counts.get(&f.id).copied().unwrap_or(0);
+        plan.blocks.push(b);
+    }
+    plan.blocks.sort_by_key(|b| b.id);
     for l in labels.iter_mut() {
-        if *l >= 0 && !fitted.contains(l) {
+        if *l >= 0 && !ids.contains(l) {
             *l = -1;
         }
     }
@@ -192,6 +243,6 @@ pub fn detect(
         labels,
         segments: segments.len(),
         skipped,
-        times: DetectTimes { segment: segment_time, models: models_time, pose: pose_time },
+        times: DetectTimes { segment: segment_time, models: models_time, pose: pose_time, refine: refine_time },
     })
 }

@@ -1,0 +1,256 @@
+//! Fit-driven refinement: once blocks are fitted, the posed models — not the segments —
+//! decide which points belong to which block.
+//!
+//! 1. Each fitted block gathers the survey points within the sensor's tolerance of its
+//!    posed mesh (its *explained* points) and is re-refined by ICP on them, so a block
+//!    found from part of its points (a segment cut short or merged with a neighbour) ends
+//!    on all of them.
+//! 2. Blocks are accepted best first (fitness × explained points). A block with much of
+//!    its surface in observed free space (above the highest survey point around it) is a
+//!    wrong pose and is dropped; so is a block whose points are mostly explained by blocks
+//!    already accepted (a duplicate: a block split into two segments gives two fits).
+//! 3. Every point goes to the accepted block whose surface is nearest, within tolerance.
+//! 4. Segments left with enough unexplained points are fitted again on those points (a
+//!    second block hidden in a merged segment) and steps 1–3 repeat once.
+
+use crate::pose::icp::{IcpParams, refine as icp_refine};
+use crate::pose::{PoseModel, SegmentFit};
+use glam::{DMat3, DVec3, Vec3};
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use rayon::prelude::*;
+
+/// A fitted block during refinement.
+#[derive(Clone, Debug)]
+pub struct Fitted {
+    /// Segment (and plan block) id.
+    pub id: i32,
+    /// Index of the winning type's model in the candidate list.
+    pub model: usize,
+    /// The segment fit (every type's scores; the winner's pose is updated here).
+    pub fit: SegmentFit,
+}
+
+impl Fitted {
+    fn rotation(&self) -> DMat3 {
+        self.fit.winner().rotation
+    }
+    fn position(&self) -> DVec3 {
+        self.fit.winner().position
+    }
+}
+
+/// Tolerances of refinement.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RefineParams {
+    /// A UAV point within this distance of a posed surface is explained by it (m).
+    pub uav_tolerance_m: f32,
+    /// Likewise for MBES points (noisier, growing with depth).
+    pub mbes_tolerance_m: f32,
+    /// A block whose explained points are more than this share already taken by better
+    /// blocks is a duplicate.
+    pub duplicate_share: f32,
+    /// Blocks keeping fewer points are dropped; segments with fewer unexplained points are
+    /// not refitted.
+    pub min_points: usize,
+    /// Blocks whose segment fit has a lower fitness are dropped (fits into the ground).
+    pub min_fitness: f64,
+    /// A block with more than this share of its surface in observed free space is wrong.
+    pub max_free_space: f32,
+    /// Height above the observed top surface that counts as free space (m).
+    pub free_space_margin_m: f32,
+}
+
+impl Default for RefineParams {
+    fn default() -> Self {
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, min_fitness: 0.8, max_free_space: 0.1, free_space_margin_m: 0.1 }
+    }
+}
+
+/// The survey with a spatial index, shared by the refinement steps.
+pub struct Survey<'a> {
+    /// Points (scene-local).
+    pub points: &'a [Vec3],
+    /// Sensor code per point (0 UAV, 1 MBES).
+    pub sensor: &'a [i32],
+    tree: ImmutableKdTree<f32, 3>,
+    /// Highest point per plan cell of [`TOP_CELL_M`]: the observed top surface.
+    top: std::collections::HashMap<(i32, i32), f32>,
+}
+
+/// Plan cell of the observed top surface (m).
+pub const TOP_CELL_M: f32 = 0.1;
+
+fn top_cell(p: Vec3) -> (i32, i32) {
+    ((p.x / TOP_CELL_M).floor() as i32, (p.y / TOP_CELL_M).floor() as i32)
+}
+
+impl<'a> Survey<'a> {
+    /// Indexes the points; `None` when the index cannot be built (no points).
+    pub fn new(points: &'a [Vec3], sensor: &'a [i32]) -> Option<Survey<'a>> {
+        let entries: Vec<[f32; 3]> = points.iter().map(|p| p.to_array()).collect();
+        let tree = ImmutableKdTree::new_from_slice(&entries).ok()?;
+        let mut top = std::collections::HashMap::new();
+        for p in points {
+            let z = top.entry(top_cell(*p)).or_insert(f32::MIN);
+            *z = z.max(p.z);
+        }
+        Some(Survey { points, sensor, tree, top })
+    }
+
+    /// Share of the posed model's surface samples that lie in observed free space: more
+    /// than `margin` above the highest survey point of their plan cell. Both sensors look
+    /// down, so nothing can hide there; a right pose has next to none, a pose poking out
+    /// of the surface (a block fitted into the ground, or turned wrongly) has many.
+    /// Cells without points say nothing (data gaps).
+    pub fn free_space_share(&self, model: &PoseModel, rotation: DMat3, position: DVec3, margin: f32) -> f32 {
+        let r = rotation.as_mat3();
+        let t = position.as_vec3();
+        let (mut free, mut known) = (0usize, 0usize);
+        for (s, _) in &model.samples {
+            let w = r * *s + t;
+            if let Some(&z) = self.top.get(&top_cell(w)) {
+                known += 1;
+                if w.z > z + margin {
+                    free += 1;
+                }
+            }
+        }
+        free as f32 / known.max(1) as f32
+    }
+
+    fn tolerance(&self, i: usize, p: &RefineParams) -> f32 {
+        if self.sensor.get(i) == Some(&1) { p.mbes_tolerance_m } else { p.uav_tolerance_m }
+    }
+
+    /// Points within tolerance of the block's posed surface: (index, distance).
+    fn explained(&self, model: &PoseModel, rotation: DMat3, position: DVec3, p: &RefineParams) -> Vec<(u32, f32)> {
+        let reach = 0.5 * model.diameter + p.mbes_tolerance_m.max(p.uav_tolerance_m);
+        let rt = rotation.transpose();
+        let found = self.tree.query(&position.as_vec3().to_array()).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();
+        let mut out: Vec<(u32, f32)> = found
+            .iter()
+            .filter_map(|n| {
+                let i = n.item as usize;
+                let tol = self.tolerance(i, p);
+                let x = (rt * (self.points[i].as_dvec3() - position)).as_vec3();
+                model.surface.closest(x, tol).map(|(c, _)| (i as u32, c.distance(x)))
+            })
+            .collect();
+        out.sort_by_key(|e| e.0);
+        out
+    }
+}
+
+/// Re-refines a block by ICP on the points near its posed surface (within `window`).
+fn polish(survey: &Survey, model: &PoseModel, f: &mut Fitted, p: &RefineParams) {
+    let window = RefineParams { uav_tolerance_m: 2.0 * p.uav_tolerance_m, mbes_tolerance_m: 2.0 * p.mbes_tolerance_m, ..*p };
+    let near = survey.explained(model, f.rotation(), f.position(), &window);
+    if near.len() < p.min_points {
+        return;
+    }
+    let pts: Vec<Vec3> = near.iter().map(|&(i, _)| survey.points[i as usize]).collect();
+    let tol = p.uav_tolerance_m;
+    let params = IcpParams { iterations: 15, trim_start: 2.0 * p.mbes_tolerance_m, trim_end: tol, huber: 0.5 * tol, coarse_points: pts.len() };
+    let r = icp_refine(&model.surface, &pts, f.rotation(), f.position(), &params);
+    // Keep the refined pose only when it stays close (ICP on a window cannot jump blocks).
+    if r.translation.distance(f.position()) < 0.1 * model.diameter as f64 && r.inliers * 2 >= near.len() {
+        let w = f.fit.best.min(f.fit.fits.len().saturating_sub(1));
+        if let Some(win) = f.fit.fits.get_mut(w) {
+            win.rotation = model.symmetry.canonical(r.rotation);
+            win.position = r.translation;
+        }
+    }
+}
+
+/// One round of steps 1–3: polishes, removes duplicates, assigns points. Returns the
+/// accepted blocks and the label (block id) per point.
+fn assign(survey: &Survey, models: &[&PoseModel], blocks: Vec<Fitted>, p: &RefineParams) -> (Vec<Fitted>, Vec<i32>) {
+    let mut blocks = blocks;
+    blocks.par_iter_mut().for_each(|f| {
+        if let Some(m) = models.get(f.model) {
+            polish(survey, m, f, p);
+        }
+    });
+    let explained: Vec<Vec<(u32, f32)>> = blocks
+        .par_iter()
+        .map(|f| models.get(f.model).map(|m| survey.explained(m, f.rotation(), f.position(), p)).unwrap_or_default())
+        .collect();
+    let mut order: Vec<usize> = (0..blocks.len()).collect();
+    let weight = |k: usize| blocks[k].fit.winner().scores.fitness * explained[k].len() as f64;
+    order.sort_by(|&a, &b| weight(b).total_cmp(&weight(a)).then(blocks[a].id.cmp(&blocks[b].id)));
+    let n = survey.points.len();
+    let mut best: Vec<(f32, i32)> = vec![(f32::INFINITY, -1); n];
+    let mut taken = vec![false; n];
+    let mut accepted = Vec::new();
+    for k in order {
+        let e = &explained[k];
+        if e.len() < p.min_points {
+            continue;
+        }
+        if let Some(m) = models.get(blocks[k].model) {
+            let free = survey.free_space_share(m, blocks[k].rotation(), blocks[k].position(), p.free_space_margin_m);
+            if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
+                let w = blocks[k].position();
+                eprintln!("refine: block {} at ({:.2}, {:.2}, {:.2}) fitness {:.2} explained {} free {:.3}", blocks[k].id, w.x, w.y, w.z, blocks[k].fit.winner().scores.fitness, e.len(), free);
+            }
+            if free > p.max_free_space || blocks[k].fit.winner().scores.fitness < p.min_fitness {
+                continue;
+            }
+        }
+        let already = e.iter().filter(|(i, _)| taken[*i as usize]).count();
+        if already as f32 > p.duplicate_share * e.len() as f32 {
+            continue;
+        }
+        for &(i, d) in e {
+            taken[i as usize] = true;
+            if d < best[i as usize].0 {
+                best[i as usize] = (d, blocks[k].id);
+            }
+        }
+        accepted.push(k);
+    }
+    let labels: Vec<i32> = best.iter().map(|b| b.1).collect();
+    let mut counts = std::collections::HashMap::<i32, usize>::new();
+    for &l in &labels {
+        if l >= 0 {
+            *counts.entry(l).or_default() += 1;
+        }
+    }
+    let keep: Vec<Fitted> = accepted.into_iter().map(|k| blocks[k].clone()).filter(|f| counts.get(&f.id).copied().unwrap_or(0) >= p.min_points).collect();
+    let kept: std::collections::HashSet<i32> = keep.iter().map(|f| f.id).collect();
+    let labels = labels.into_iter().map(|l| if kept.contains(&l) { l } else { -1 }).collect();
+    (keep, labels)
+}
+
+/// Refines fitted blocks against the whole survey (see the module notes). `segments`
+/// are the segmentation's labels (for step 4); `refit(points, id)` fits a new block on
+/// leftover points and returns it when plausible. Returns the blocks and per-point labels.
+pub fn refine(
+    survey: &Survey,
+    models: &[&PoseModel],
+    blocks: Vec<Fitted>,
+    segments: &[i32],
+    p: &RefineParams,
+    refit: &(dyn Fn(&[Vec3], i32) -> Option<Fitted> + Sync),
+) -> (Vec<Fitted>, Vec<i32>) {
+    let (mut blocks, labels) = assign(survey, models, blocks, p);
+    // Step 4: leftovers of each segment.
+    let mut leftovers: std::collections::BTreeMap<i32, Vec<Vec3>> = std::collections::BTreeMap::new();
+    for (i, (&s, &l)) in segments.iter().zip(&labels).enumerate() {
+        if s >= 0 && l < 0 {
+            leftovers.entry(s).or_default().push(survey.points[i]);
+        }
+    }
+    let next_id = blocks.iter().map(|f| f.id).chain(segments.iter().copied()).max().unwrap_or(0) + 1;
+    let groups: Vec<(i32, Vec<Vec3>)> = leftovers.into_iter().filter(|(_, v)| v.len() >= 2 * p.min_points).collect();
+    let extra: Vec<Fitted> = groups
+        .par_iter()
+        .enumerate()
+        .filter_map(|(k, (_, pts))| refit(pts, next_id + k as i32))
+        .collect();
+    if extra.is_empty() {
+        return (blocks, labels);
+    }
+    blocks.extend(extra);
+    assign(survey, models, blocks, p)
+}
