@@ -87,7 +87,7 @@ pub struct DetectTimes {
 
 /// What [`detect`] found.
 pub struct Detection {
-    /// The plan (block ids = segment ids).
+    /// The plan (blocks numbered 1, 2, …).
     pub plan: Plan,
     /// Plan block id of every input point (clouds in order), −1 none.
     pub labels: Vec<i32>,
@@ -123,12 +123,13 @@ pub fn detect(
     }
     let t = Instant::now();
     progress(Stage::Segment, 0.0);
-    let mut labels = match &options.segmentation {
+    let (mut labels, foreground) = match &options.segmentation {
         Segmentation::Network(dir) => {
             #[cfg(feature = "learn")]
             {
                 let segmenter = crate::segment::infer::Segmenter::load(dir)?;
-                segmenter.segment(&points, &sensor, options.seed, &|f| progress(Stage::Segment, f), cancel)?.labels
+                let s = segmenter.segment(&points, &sensor, options.seed, &|f| progress(Stage::Segment, f), cancel)?;
+                (s.labels, Some(s.foreground))
             }
             #[cfg(not(feature = "learn"))]
             {
@@ -137,7 +138,7 @@ pub fn detect(
         }
         Segmentation::Classical(params) => {
             let normals = crate::pose::normals::estimate_normals(&points, 16)?;
-            region_growing(&points, &normals, params)
+            (region_growing(&points, &normals, params), None)
         }
     };
     progress(Stage::Segment, 1.0);
@@ -210,7 +211,10 @@ pub fn detect(
                 plausible(&f, pts, catalog).ok()?;
                 Some(refine::Fitted { id, model: model_index(&f)?, fit: f })
             };
-            let (blocks, refined) = refine::refine(survey, &candidates, fitted, &labels, params, &refit);
+            // Leftovers are looked for among the block points: the network's block/ground
+            // call, else every segmented point.
+            let foreground = foreground.unwrap_or_else(|| labels.iter().map(|&l| l >= 0).collect());
+            let (blocks, refined) = refine::refine(survey, &candidates, fitted, &labels, &foreground, params, &refit);
             labels = refined;
             progress(Stage::Refine, 1.0);
             blocks
@@ -233,10 +237,13 @@ pub fn detect(
         plan.blocks.push(b);
     }
     plan.blocks.sort_by_key(|b| b.id);
+    // Blocks are numbered 1, 2, … in the plan; the labels follow.
+    let renumber: std::collections::HashMap<i32, i32> = plan.blocks.iter().enumerate().map(|(k, b)| (b.id as i32, k as i32 + 1)).collect();
+    for (k, b) in plan.blocks.iter_mut().enumerate() {
+        b.id = k as u32 + 1;
+    }
     for l in labels.iter_mut() {
-        if *l >= 0 && !ids.contains(l) {
-            *l = -1;
-        }
+        *l = if ids.contains(l) { renumber.get(l).copied().unwrap_or(-1) } else { -1 };
     }
     Ok(Detection {
         plan,

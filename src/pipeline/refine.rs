@@ -10,8 +10,9 @@
 //!    wrong pose and is dropped; so is a block whose points are mostly explained by blocks
 //!    already accepted (a duplicate: a block split into two segments gives two fits).
 //! 3. Every point goes to the accepted block whose surface is nearest, within tolerance.
-//! 4. Segments left with enough unexplained points are fitted again on those points (a
-//!    second block hidden in a merged segment) and steps 1–3 repeat once.
+//! 4. Each piece of a segment left unexplained (per plan cell of half the largest block
+//!    diameter) seeds a ball of that radius of unexplained points, fitted once — a second block hidden in a merged segment, or
+//!    a block cut into fragments — and steps 1–3 repeat; twice.
 
 use crate::pose::icp::{IcpParams, refine as icp_refine};
 use crate::pose::{PoseModel, SegmentFit};
@@ -52,8 +53,14 @@ pub struct RefineParams {
     /// Blocks keeping fewer points are dropped; segments with fewer unexplained points are
     /// not refitted.
     pub min_points: usize,
-    /// Blocks whose segment fit has a lower fitness are dropped (fits into the ground).
-    pub min_fitness: f64,
+    /// A block with more survey points inside its solid than this share of its explained
+    /// points (and more than 3) is wrong (sunk into the ground, or spanning blocks).
+    pub max_inside_share: f32,
+    /// The first round of step 4 also fits a ball of all points around every accepted
+    /// block (more rounds of it gained nothing on the held-out scenes).
+    pub rehypothesise: bool,
+    /// Rounds of fitting leftovers (step 4).
+    pub leftover_rounds: usize,
     /// A block with more than this share of its surface in observed free space is wrong.
     pub max_free_space: f32,
     /// Height above the observed top surface that counts as free space (m).
@@ -62,7 +69,7 @@ pub struct RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, min_fitness: 0.8, max_free_space: 0.1, free_space_margin_m: 0.1 }
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.02, leftover_rounds: 2, rehypothesise: true, max_free_space: 0.1, free_space_margin_m: 0.1 }
     }
 }
 
@@ -124,20 +131,32 @@ impl<'a> Survey<'a> {
 
     /// Points within tolerance of the block's posed surface: (index, distance).
     fn explained(&self, model: &PoseModel, rotation: DMat3, position: DVec3, p: &RefineParams) -> Vec<(u32, f32)> {
+        self.explained_and_inside(model, rotation, position, p).0
+    }
+
+    /// [`Self::explained`], and the number of points inside the posed solid deeper than
+    /// the tolerance: observed surface inside a block means the block is not there (a fit
+    /// sunk into the ground or spanning two blocks).
+    fn explained_and_inside(&self, model: &PoseModel, rotation: DMat3, position: DVec3, p: &RefineParams) -> (Vec<(u32, f32)>, usize) {
         let reach = 0.5 * model.diameter + p.mbes_tolerance_m.max(p.uav_tolerance_m);
         let rt = rotation.transpose();
         let found = self.tree.query(&position.as_vec3().to_array()).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();
-        let mut out: Vec<(u32, f32)> = found
-            .iter()
-            .filter_map(|n| {
-                let i = n.item as usize;
-                let tol = self.tolerance(i, p);
-                let x = (rt * (self.points[i].as_dvec3() - position)).as_vec3();
-                model.surface.closest(x, tol).map(|(c, _)| (i as u32, c.distance(x)))
-            })
-            .collect();
+        let mut inside = 0;
+        let mut out = Vec::new();
+        for n in &found {
+            let i = n.item as usize;
+            let tol = self.tolerance(i, p);
+            let x = (rt * (self.points[i].as_dvec3() - position)).as_vec3();
+            let Some((c, normal)) = model.surface.closest(x, reach) else { continue };
+            let d = c.distance(x);
+            if d <= tol {
+                out.push((i as u32, d));
+            } else if (x - c).dot(normal) < 0.0 {
+                inside += 1;
+            }
+        }
         out.sort_by_key(|e| e.0);
-        out
+        (out, inside)
     }
 }
 
@@ -171,10 +190,10 @@ fn assign(survey: &Survey, models: &[&PoseModel], blocks: Vec<Fitted>, p: &Refin
             polish(survey, m, f, p);
         }
     });
-    let explained: Vec<Vec<(u32, f32)>> = blocks
+    let (explained, inside): (Vec<Vec<(u32, f32)>>, Vec<usize>) = blocks
         .par_iter()
-        .map(|f| models.get(f.model).map(|m| survey.explained(m, f.rotation(), f.position(), p)).unwrap_or_default())
-        .collect();
+        .map(|f| models.get(f.model).map(|m| survey.explained_and_inside(m, f.rotation(), f.position(), p)).unwrap_or_default())
+        .unzip();
     let mut order: Vec<usize> = (0..blocks.len()).collect();
     let weight = |k: usize| blocks[k].fit.winner().scores.fitness * explained[k].len() as f64;
     order.sort_by(|&a, &b| weight(b).total_cmp(&weight(a)).then(blocks[a].id.cmp(&blocks[b].id)));
@@ -191,9 +210,9 @@ fn assign(survey: &Survey, models: &[&PoseModel], blocks: Vec<Fitted>, p: &Refin
             let free = survey.free_space_share(m, blocks[k].rotation(), blocks[k].position(), p.free_space_margin_m);
             if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
                 let w = blocks[k].position();
-                eprintln!("refine: block {} at ({:.2}, {:.2}, {:.2}) fitness {:.2} explained {} free {:.3}", blocks[k].id, w.x, w.y, w.z, blocks[k].fit.winner().scores.fitness, e.len(), free);
+                eprintln!("refine: block {} at ({:.2}, {:.2}, {:.2}) fitness {:.2} explained {} free {:.3} inside {}", blocks[k].id, w.x, w.y, w.z, blocks[k].fit.winner().scores.fitness, e.len(), free, inside[k]);
             }
-            if free > p.max_free_space || blocks[k].fit.winner().scores.fitness < p.min_fitness {
+            if free > p.max_free_space || inside[k] as f32 > (p.max_inside_share * e.len() as f32).max(3.0) {
                 continue;
             }
         }
@@ -223,34 +242,82 @@ fn assign(survey: &Survey, models: &[&PoseModel], blocks: Vec<Fitted>, p: &Refin
 }
 
 /// Refines fitted blocks against the whole survey (see the module notes). `segments`
-/// are the segmentation's labels (for step 4); `refit(points, id)` fits a new block on
-/// leftover points and returns it when plausible. Returns the blocks and per-point labels.
+/// are the segmentation's labels and `foreground` says which points may be block points
+/// (step 4 seeds from unexplained foreground points, by segment and plan cell); `refit(points, id)` fits a new
+/// block on leftover points and returns it when plausible. Returns the blocks and
+/// per-point labels.
 pub fn refine(
     survey: &Survey,
     models: &[&PoseModel],
     blocks: Vec<Fitted>,
     segments: &[i32],
+    foreground: &[bool],
     p: &RefineParams,
     refit: &(dyn Fn(&[Vec3], i32) -> Option<Fitted> + Sync),
 ) -> (Vec<Fitted>, Vec<i32>) {
-    let (mut blocks, labels) = assign(survey, models, blocks, p);
-    // Step 4: leftovers of each segment.
-    let mut leftovers: std::collections::BTreeMap<i32, Vec<Vec3>> = std::collections::BTreeMap::new();
-    for (i, (&s, &l)) in segments.iter().zip(&labels).enumerate() {
-        if s >= 0 && l < 0 {
-            leftovers.entry(s).or_default().push(survey.points[i]);
+    let (mut blocks, mut labels) = assign(survey, models, blocks, p);
+    let reach = models.iter().map(|m| m.diameter).fold(0.0f32, f32::max) * 0.5;
+    let mut next_id = blocks.iter().map(|f| f.id).chain(segments.iter().copied()).max().unwrap_or(0) + 1;
+    for round in 0..p.leftover_rounds {
+        // Step 4: the unexplained points of segments, pieces largest first; each piece
+        // seeds a ball of unexplained points (fragments of one block in several segments
+        // come together) that is fitted once.
+        let mut pieces: std::collections::BTreeMap<(i32, i32, i32), Vec<u32>> = std::collections::BTreeMap::new();
+        for (i, (&s, &l)) in segments.iter().zip(&labels).enumerate() {
+            if l >= 0 || !foreground.get(i).copied().unwrap_or(false) {
+                continue;
+            }
+            let q = survey.points[i];
+            let key = (s.max(-1), (q.x / reach.max(0.1)).floor() as i32, (q.y / reach.max(0.1)).floor() as i32);
+            pieces.entry(key).or_default().push(i as u32);
         }
+        let mut pieces: Vec<Vec<u32>> = pieces.into_values().filter(|v| v.len() >= p.min_points / 2).collect();
+        pieces.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
+        let mut used = vec![false; survey.points.len()];
+        let mut balls: Vec<Vec<Vec3>> = Vec::new();
+        for piece in pieces {
+            if piece.iter().filter(|&&i| used[i as usize]).count() * 2 > piece.len() {
+                continue;
+            }
+            let c = piece.iter().fold(Vec3::ZERO, |a, &i| a + survey.points[i as usize]) / piece.len() as f32;
+            let found = survey.tree.query(&c.to_array()).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();
+            let ball: Vec<u32> = found
+                .iter()
+                .map(|n| n.item as u32)
+                .filter(|&i| labels[i as usize] < 0 && foreground.get(i as usize).copied().unwrap_or(false) && !used[i as usize])
+                .collect();
+            if ball.len() < 2 * p.min_points {
+                continue;
+            }
+            for &i in &ball {
+                used[i as usize] = true;
+            }
+            let mut ball = ball;
+            ball.sort_unstable();
+            balls.push(ball.iter().map(|&i| survey.points[i as usize]).collect());
+        }
+        if round == 0 && p.rehypothesise {
+            // Every accepted block also seeds a ball of all points around it: a block
+            // fitted from part of its points (a wrong pose on a fragment) meets a
+            // hypothesis that explains more and loses in step 2.
+            for f in &blocks {
+                let c = f.position().as_vec3();
+                let r = 0.8 * reach;
+                let found = survey.tree.query(&c.to_array()).within::<SquaredEuclidean<f32>>(r * r).unsorted().execute();
+                let mut ball: Vec<u32> = found.iter().map(|n| n.item as u32).filter(|&i| foreground.get(i as usize).copied().unwrap_or(false)).collect();
+                if ball.len() >= 2 * p.min_points {
+                    ball.sort_unstable();
+                    balls.push(ball.iter().map(|&i| survey.points[i as usize]).collect());
+                }
+            }
+        }
+        let extra: Vec<Fitted> = balls.par_iter().enumerate().filter_map(|(k, pts)| refit(pts, next_id + k as i32)).collect();
+        next_id += balls.len() as i32;
+        if extra.is_empty() {
+            break;
+        }
+        blocks.extend(extra);
+        (blocks, labels) = assign(survey, models, blocks, p);
     }
-    let next_id = blocks.iter().map(|f| f.id).chain(segments.iter().copied()).max().unwrap_or(0) + 1;
-    let groups: Vec<(i32, Vec<Vec3>)> = leftovers.into_iter().filter(|(_, v)| v.len() >= 2 * p.min_points).collect();
-    let extra: Vec<Fitted> = groups
-        .par_iter()
-        .enumerate()
-        .filter_map(|(k, (_, pts))| refit(pts, next_id + k as i32))
-        .collect();
-    if extra.is_empty() {
-        return (blocks, labels);
-    }
-    blocks.extend(extra);
-    assign(survey, models, blocks, p)
+    (blocks, labels)
 }

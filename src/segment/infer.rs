@@ -33,6 +33,9 @@ pub struct Segmenter {
 pub struct Segmentation {
     /// Instance per point (1, 2, …; −1 none).
     pub labels: Vec<i32>,
+    /// Whether the network called the point a block point (not ground), by its nearest
+    /// sampled point in any tile.
+    pub foreground: Vec<bool>,
     /// Number of instances.
     pub instances: usize,
     /// Tiles run.
@@ -75,6 +78,7 @@ impl Segmenter {
         let tiles = make_tiles(points, size, overlap);
         // Candidate instances: (owner score = points, global point indices).
         let mut candidates: Vec<Vec<u32>> = Vec::new();
+        let mut foreground = vec![false; points.len()];
         let (mut max_score, mut block_points, mut sampled, mut centre_count) = (0.0f32, 0usize, 0usize, 0usize);
         for (t, square) in tiles.iter().enumerate() {
             let tile = &square.points;
@@ -110,11 +114,16 @@ impl Segmenter {
             for &gi in tile.iter() {
                 let p = (points[gi as usize] - sample.centre) / h;
                 let mut best = (f32::INFINITY, -1i32);
+                let mut nearest = 0;
                 for (si, q) in sample.local.iter().enumerate() {
                     let d = p.distance_squared(*q);
                     if d < best.0 {
                         best = (d, labels[si]);
+                        nearest = si;
                     }
+                }
+                if block[nearest] > 0.5 {
+                    foreground[gi as usize] = true;
                 }
                 if best.1 >= 0 && owned[best.1 as usize] {
                     members[best.1 as usize].push(gi);
@@ -139,6 +148,7 @@ impl Segmenter {
         }
         Ok(Segmentation {
             labels,
+            foreground,
             instances: (next - 1) as usize,
             tiles: tiles.len(),
             max_score,

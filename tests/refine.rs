@@ -1,0 +1,65 @@
+//! Fit-driven refinement: from one fitted block and a segmentation that merged four
+//! blocks into one segment, refinement finds all four, gives every point to the block it
+//! lies on, and drops a fit sunk into the ground.
+
+use blockscan::catalog::Catalog;
+use blockscan::pipeline::refine::{Fitted, RefineParams, Survey, refine};
+use blockscan::pose::simulate::{Placed, SensorSim, random_rotation, simulate};
+use blockscan::pose::{FitParams, ModelParams, PoseModel, fit_segment};
+use glam::{DVec3, Vec3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::path::Path;
+
+const UAV: SensorSim = SensorSim { density_per_m2: 500.0, noise_m: 0.015, view: DVec3::Z };
+
+#[test]
+fn refinement_recovers_blocks_of_a_merged_segment() {
+    let catalog = Catalog::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/blocks/catalog.toml")).unwrap();
+    let tp4 = catalog.get("TP4").unwrap();
+    let model = PoseModel::build(tp4, &ModelParams::default()).unwrap();
+    let models = [&model];
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    // Four blocks in a row, their bounding spheres touching (one region holds them all).
+    let step = 1.0 * tp4.diameter;
+    let placed: Vec<Placed> =
+        (0..4).map(|i| Placed { block: tp4, rotation: random_rotation(&mut rng), position: DVec3::new(i as f64 * step, 0.0, 0.0) }).collect();
+    let (points, truth) = simulate(&placed, &UAV, 11).unwrap();
+    let sensor = vec![0; points.len()];
+    let survey = Survey::new(&points, &sensor).unwrap();
+    // The segmentation merged everything; only block 0 was fitted (from its own points).
+    let segments = vec![0; points.len()];
+    let foreground = vec![true; points.len()];
+    let first: Vec<Vec3> = points.iter().zip(&truth).filter(|(_, t)| **t == 0).map(|(p, _)| *p).collect();
+    let params = FitParams::default();
+    let fit = fit_segment(&first, None, &models, &params, 1).unwrap();
+    let blocks = vec![Fitted { id: 1, model: 0, fit }];
+    let refit = |pts: &[Vec3], id: i32| fit_segment(pts, None, &models, &params, id as u64).ok().map(|fit| Fitted { id, model: 0, fit });
+    let (found, labels) = refine(&survey, &models, blocks, &segments, &foreground, &RefineParams::default(), &refit);
+    assert_eq!(found.len(), 4, "blocks found: {:?}", found.iter().map(|f| f.fit.winner().position).collect::<Vec<_>>());
+    for p in &placed {
+        let nearest = found.iter().map(|f| f.fit.winner().position.distance(p.position)).fold(f64::INFINITY, f64::min);
+        assert!(nearest < 0.02, "a block at {:?} was found {nearest:.3} m away", p.position);
+    }
+    // Points go to the block they lie on: the label of each truth block is one id.
+    let mut agree = 0;
+    for t in 0..4 {
+        let ids: Vec<i32> = labels.iter().zip(&truth).filter(|(_, tt)| **tt == t).map(|(l, _)| *l).collect();
+        let mut counts = std::collections::HashMap::new();
+        for &l in &ids {
+            *counts.entry(l).or_insert(0usize) += 1;
+        }
+        let (&top, &n) = counts.iter().max_by_key(|(_, n)| **n).unwrap();
+        assert!(top >= 0);
+        agree += n;
+    }
+    assert!(agree as f64 > 0.95 * points.len() as f64, "{agree} of {} points on their block", points.len());
+
+    // A pose sunk half into the blocks (0.6 m down) has observed surface inside it: dropped.
+    let mut sunk = found[0].clone();
+    let w = sunk.fit.best;
+    sunk.fit.fits[w].position.z -= 0.6;
+    sunk.id = 99;
+    let (again, _) = refine(&survey, &models, vec![sunk], &segments, &vec![false; points.len()], &RefineParams::default(), &refit);
+    assert!(again.is_empty(), "the sunk block was kept");
+}
