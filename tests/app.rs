@@ -88,18 +88,23 @@ fn edit_undo_redo_export_and_screenshot() {
     let dir = tempfile::tempdir().unwrap();
     let export = dir.path().join("plan.json");
     let shot = dir.path().join("shot.png");
-    let script = r#"[
-        {"action": "select", "id": 7},
-        {"action": "set_type", "type": "TP4"},
-        {"action": "move", "by": [0.5, 0.0, 0.25]},
-        {"action": "rotate", "axis": "z", "deg": 30},
-        {"action": "undo"},
-        {"action": "undo"},
-        {"action": "redo"},
-        {"action": "delete", "id": 3},
-        {"action": "undo"}
-    ]"#;
-    let (errors, report) = headless(dir.path(), script, &[("export", &export), ("screenshot", &shot)]);
+    let mid = dir.path().join("after_type_change.json");
+    let script = format!(
+        r#"[
+        {{"action": "select", "id": 7}},
+        {{"action": "set_type", "type": "TP4"}},
+        {{"action": "export", "path": {:?}}},
+        {{"action": "move", "by": [0.5, 0.0, 0.25]}},
+        {{"action": "rotate", "axis": "z", "deg": 30}},
+        {{"action": "undo"}},
+        {{"action": "undo"}},
+        {{"action": "redo"}},
+        {{"action": "delete", "id": 3}},
+        {{"action": "undo"}}
+    ]"#,
+        mid.display().to_string()
+    );
+    let (errors, report) = headless(dir.path(), &script, &[("export", &export), ("screenshot", &shot)]);
     assert_eq!(errors, 0, "{report}");
     assert_eq!(report["errors"], serde_json::json!([]), "{report}");
     assert!(report["adapter"].as_str().is_some_and(|a| !a.is_empty()));
@@ -107,8 +112,12 @@ fn edit_undo_redo_export_and_screenshot() {
     let truth = truth();
     let plan = read_plan(&export).expect("exported plan reads back");
     assert_eq!(plan.blocks.len(), truth.blocks.len(), "delete was undone");
-    let (before, after) = (truth.block(7).unwrap(), plan.block(7).unwrap());
-    assert_eq!(before.type_name, "TP8");
+    assert_eq!(truth.block(7).unwrap().type_name, "TP8");
+    // The type change refitted TP4 from the block's pose (one undo step); the move and
+    // rotation below are relative to that.
+    let refitted = read_plan(&mid).expect("mid-script export");
+    let (before, after) = (refitted.block(7).unwrap(), plan.block(7).unwrap());
+    assert_eq!(before.type_name, "TP4");
     assert_eq!(after.type_name, "TP4");
     assert_eq!(after.status, Status::Edited);
     // The move was redone, the rotation undone.
@@ -118,7 +127,7 @@ fn edit_undo_redo_export_and_screenshot() {
     }
     for (r, s) in after.rotation.iter().zip(&before.rotation) {
         for (a, b) in r.iter().zip(s) {
-            assert!((a - b).abs() < 1e-9, "rotation should be back to the truth after undo");
+            assert!((a - b).abs() < 1e-9, "rotation should be back to the refitted one after undo");
         }
     }
     for (a, b) in plan.blocks.iter().zip(&truth.blocks) {
@@ -153,9 +162,41 @@ fn a_corrupt_file_shows_an_error_and_keeps_the_session() {
     // The session survived: the sample clouds, all blocks and the earlier edit are still there.
     assert_eq!(report["points"], sample_points());
     assert_eq!(report["blocks"], 30);
-    assert_eq!(report["undo"], serde_json::json!(["set type of block 2 to TP4"]));
+    assert_eq!(report["undo"], serde_json::json!(["set type of block 2 to TP4 (refitted)"]));
     let plan = read_plan(&export).unwrap();
     assert_eq!(plan.block(2).unwrap().type_name, "TP4");
+}
+
+#[test]
+fn snap_brings_a_moved_block_back_and_an_added_block_is_fitted() {
+    let dir = tempfile::tempdir().unwrap();
+    let export = dir.path().join("plan.json");
+    let truth = truth();
+    let t12 = truth.block(12).unwrap();
+    let at = [t12.position[0] + 0.15, t12.position[1] - 0.1, t12.position[2] + 0.1];
+    let script = format!(
+        r#"[{{"action": "select", "id": 7}}, {{"action": "move", "by": [0.12, -0.08, 0.06]}},
+            {{"action": "rotate", "axis": "x", "deg": 4}}, {{"action": "snap"}},
+            {{"action": "delete", "id": 12}}, {{"action": "add", "type": {:?}, "at": {:?}}}]"#,
+        t12.type_name, at
+    );
+    let (errors, report) = headless(dir.path(), &script, &[("export", &export)]);
+    assert_eq!(errors, 0, "{report}");
+    let plan = read_plan(&export).unwrap();
+    let catalog = blockscan::catalog::Catalog::load(&root().join("assets/blocks/catalog.toml")).unwrap();
+    let close = |a: &blockscan::plan::Block, b: &blockscan::plan::Block, what: &str| {
+        let d = a.position_vec().distance(b.position_vec());
+        let sym = &catalog.get(&b.type_name).unwrap().symmetry;
+        let deg = sym.rotation_distance_deg(a.rotation_matrix(), b.rotation_matrix());
+        assert!(d < 0.02 && deg < 2.0, "{what}: {d:.3} m and {deg:.2}° from the truth");
+    };
+    close(plan.block(7).unwrap(), truth.block(7).unwrap(), "snapped block 7");
+    let added = plan.blocks.iter().find(|b| b.status == Status::Added).expect("an added block");
+    assert_eq!(added.type_name, t12.type_name);
+    close(added, t12, "added and fitted block");
+    assert!(added.fitness > 0.6 && added.points > 100, "{added:?}");
+    let undo: Vec<&str> = report["undo"].as_array().unwrap().iter().filter_map(|v| v.as_str()).collect();
+    assert!(undo.iter().any(|l| l.starts_with("fit block 7")) && undo.iter().any(|l| l.starts_with("fit added block")), "{undo:?}");
 }
 
 fn sample_app() -> Headless {
@@ -317,8 +358,13 @@ fn a_missed_block_is_added_at_the_point_under_the_cursor_and_sessions_reopen() {
     let added = s.plan.block(31).expect("new id 31");
     assert_eq!(added.status, Status::Added);
     assert_eq!(added.type_name, "TP2", "the catalog's first type");
-    assert_eq!(added.position_vec(), p);
     assert_eq!(s.selection, Some(31));
+    // Placed at the point, then fitted from there (a second undo step).
+    let undo: Vec<&str> = s.history.undo.iter().map(|e| e.label.as_str()).collect();
+    assert_eq!(undo, ["add block 31 (TP2)", "fit added block 31 (TP2)"]);
+    let placed = s.history.undo[0].changes[0].after.as_ref().unwrap();
+    assert_eq!(placed.position_vec(), p);
+    assert!(added.position_vec().distance(p) < 1.5, "the fit stays near the click");
 
     // Save the session, reopen it in a fresh app: plan and undo history come back.
     let dir = tempfile::tempdir().unwrap();
@@ -329,6 +375,7 @@ fn a_missed_block_is_added_at_the_point_under_the_cursor_and_sessions_reopen() {
     let s2 = &h2.app().session;
     assert_eq!(s2.plan.blocks.len(), 31);
     assert_eq!(s2.points_len(), sample_points());
+    h2.command(Command::Undo).unwrap();
     h2.command(Command::Undo).unwrap();
     assert_eq!(h2.app().session.plan.blocks.len(), 30);
 }

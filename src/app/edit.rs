@@ -133,6 +133,23 @@ impl Edit {
         Ok(e)
     }
 
+    /// Puts a refitted pose in place: type, pose and fit figures (`position` in the survey
+    /// frame), as one undo step.
+    #[allow(clippy::too_many_arguments)]
+    pub fn refit(plan: &Plan, id: u32, type_name: &str, position: DVec3, rotation: DMat3, fitness: f64, rmse: f64, points: u64, label: String) -> Result<Edit, EditError> {
+        let mut e = Edit::set_pose(plan, id, position, rotation)?;
+        e.label = label;
+        if let Some(c) = e.changes.first_mut()
+            && let Some(after) = c.after.as_mut()
+        {
+            after.type_name = type_name.to_string();
+            after.fitness = fitness;
+            after.rmse = rmse;
+            after.points = points;
+        }
+        Ok(e)
+    }
+
     /// Marks a block's review status.
     pub fn set_status(plan: &Plan, id: u32, status: Status) -> Result<Edit, EditError> {
         Edit::modify(plan, id, format!("mark block {id} {}", status.name()), |b| b.status = status)

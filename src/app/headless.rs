@@ -53,6 +53,11 @@ pub enum Action {
         /// Block id; default the selection.
         id: Option<u32>,
     },
+    /// Refit by ICP from the current pose.
+    Snap {
+        /// Block id; default the selection.
+        id: Option<u32>,
+    },
     /// Delete a block.
     Delete {
         /// Block id; default the selection.
@@ -343,6 +348,7 @@ pub fn command_for(app: &App, a: &Action) -> Result<Command> {
             Command::Rotate(target(*id)?, axis, *deg)
         }
         Action::Delete { id } => Command::Delete(target(*id)?),
+        Action::Snap { id } => Command::Snap(target(*id)?),
         Action::Mark { status, id } => {
             let st = Status::parse(status).ok_or_else(|| anyhow!("unknown status {status:?}"))?;
             Command::Mark(target(*id)?, st)

@@ -31,6 +31,72 @@ pub enum JobOutput {
     Plan(Plan, PathBuf),
     /// A pipeline run's results.
     Pipeline(PipelineOutput),
+    /// A block refitted (snap, type change, added block).
+    Refit {
+        /// The block.
+        id: u32,
+        /// The type asked for (a type change when it differs from the block's).
+        type_name: String,
+        /// What was done, for the undo menu.
+        label: String,
+        /// The fit (position in the survey frame); `None` when it could not be made.
+        fit: Option<crate::pipeline::snap::Snapped>,
+        /// Why there is no fit.
+        note: Option<String>,
+    },
+}
+
+/// How a block is to be refitted.
+#[derive(Clone, Debug)]
+pub enum RefitRequest {
+    /// ICP of `type_name` from the given pose (survey frame).
+    Snap {
+        /// Type to fit.
+        type_name: String,
+        /// Start position.
+        position: glam::DVec3,
+        /// Start rotation.
+        rotation: glam::DMat3,
+    },
+    /// A full fit of `type_name` at a survey position.
+    At {
+        /// Type to fit.
+        type_name: String,
+        /// Where the user clicked.
+        position: glam::DVec3,
+    },
+}
+
+/// Refits block `id` on the open scene (see [`RefitRequest`]); the PPF model comes from the
+/// user cache (built once per type). A fit that cannot be made is not an error: the output
+/// says why, and a type change still applies.
+pub fn refit(scene: Arc<Scene>, catalog: Arc<Catalog>, id: u32, request: RefitRequest, r: &Reporter) -> Result<JobOutput, JobError> {
+    use crate::pipeline::snap::{fit_at, snap};
+    let (type_name, label) = match &request {
+        RefitRequest::Snap { type_name, .. } => (type_name.clone(), format!("fit block {id} ({type_name}) to the points")),
+        RefitRequest::At { type_name, .. } => (type_name.clone(), format!("fit added block {id} ({type_name})")),
+    };
+    let none = |note: String| Ok(JobOutput::Refit { id, type_name: type_name.clone(), label: label.clone(), fit: None, note: Some(note) });
+    r.stage(0, 2, "PPF model");
+    let params = crate::pose::ModelParams::default();
+    let models = match crate::cli::fit::load_models(&catalog, Some(std::slice::from_ref(&type_name)), &params, &crate::cli::fit::default_cache_dir()) {
+        Ok(m) => m,
+        Err(e) => return none(format!("no PPF model: {e:#}")),
+    };
+    let Some(model) = models.first() else { return none(format!("no PPF model for {type_name}")) };
+    r.check_cancel()?;
+    r.stage(1, 2, "fit");
+    let (points, sensor) = crate::pipeline::survey_points(&scene);
+    let Some(survey) = crate::pipeline::refine::Survey::new(&points, &sensor) else { return none("the scene has no points".into()) };
+    let local = |p: glam::DVec3| p - scene.origin;
+    let found = match request {
+        RefitRequest::Snap { position, rotation, .. } => snap(&survey, model, rotation, local(position)),
+        RefitRequest::At { position, .. } => fit_at(&survey, &[model], local(position).as_vec3(), id as u64),
+    };
+    let Some(mut fit) = found else { return none("too few points near the block to fit it".into()) };
+    fit.position += scene.origin;
+    r.log(format!("{label}: fitness {:.3}, rmse {:.1} mm over {} points", fit.fitness, 1000.0 * fit.rmse, fit.points));
+    Ok(JobOutput::Refit { id, type_name, label, fit: Some(fit), note: None })
 }
 
 /// What the pipeline run produced (the stages that exist today).

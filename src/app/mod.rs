@@ -49,8 +49,10 @@ pub enum Command {
     Cancel,
     /// Select a block, or nothing.
     Select(Option<u32>),
-    /// Change a block's type.
+    /// Change a block's type (then refit that type from the current pose).
     SetType(u32, String),
+    /// Refit a block by ICP from its current pose.
+    Snap(u32),
     /// Move a block by a vector (survey frame, m).
     Move(u32, DVec3),
     /// Rotate a block about a world axis through its position (degrees).
@@ -141,6 +143,29 @@ impl App {
         self.job.as_ref().map(|j| (j.name.as_str(), &j.progress, j.cancelling()))
     }
 
+    /// Queues a refit of block `id` on the open scene: ICP from its pose (as `new_type`
+    /// when given: a type change), or (`at_point`, a block just added) a full fit around
+    /// its position. Without a scene or catalog a type change applies without a refit.
+    fn queue_refit(&mut self, id: u32, new_type: Option<String>, at_point: bool) {
+        let s = &mut self.session;
+        let Some(b) = s.plan.block(id).cloned() else { return };
+        let type_name = new_type.clone().unwrap_or_else(|| b.type_name.clone());
+        let (Some(scene), Some(catalog)) = (s.scene.clone(), s.catalog.clone()) else {
+            if let Some(t) = new_type {
+                let e = Edit::set_type(&s.plan, id, &t, &s.type_names());
+                s.apply(e);
+            }
+            s.log(Level::Warn, format!("block {id}: not refitted (open survey clouds and a catalog to fit blocks)"));
+            return;
+        };
+        let request = if at_point {
+            jobs::RefitRequest::At { type_name, position: b.position_vec() }
+        } else {
+            jobs::RefitRequest::Snap { type_name, position: b.position_vec(), rotation: b.rotation_matrix() }
+        };
+        self.queue_job(format!("fit block {id}"), Box::new(move |r| jobs::refit(scene, catalog, id, request, r)));
+    }
+
     fn queue_job(&mut self, name: impl Into<String>, work: Work) {
         self.pending.push_back((name.into(), work));
     }
@@ -198,6 +223,24 @@ impl App {
             JobOutput::Plan(p, path) => {
                 self.remember(recent::Entry::Plan { path: path.clone() });
                 self.session.set_plan(p, Some(path));
+            }
+            JobOutput::Refit { id, type_name, label, fit, note } => {
+                let s = &mut self.session;
+                let changes_type = s.plan.block(id).is_some_and(|b| b.type_name != type_name);
+                match fit {
+                    Some(f) => {
+                        let label = if changes_type { format!("set type of block {id} to {type_name} (refitted)") } else { label };
+                        let e = Edit::refit(&s.plan, id, &f.type_name, f.position, f.rotation, f.fitness, f.rmse, f.points as u64, label);
+                        s.apply(e);
+                    }
+                    None => {
+                        if changes_type {
+                            let e = Edit::set_type(&s.plan, id, &type_name, &s.type_names());
+                            s.apply(e);
+                        }
+                        s.log(Level::Warn, format!("{label}: {}", note.unwrap_or_default()));
+                    }
+                }
             }
             JobOutput::Pipeline(out) => {
                 let found = out.plan.as_ref().map_or(0, |p| p.blocks.len());
@@ -261,9 +304,13 @@ impl App {
             }
             Command::Select(id) => s.select(id),
             Command::SetType(id, t) => {
-                let e = Edit::set_type(&s.plan, id, &t, &s.type_names());
-                s.apply(e);
+                // Checked now, applied with its refit as one undo step when the fit is back.
+                match Edit::set_type(&s.plan, id, &t, &s.type_names()) {
+                    Ok(_) => self.queue_refit(id, Some(t), false),
+                    Err(e) => s.log(Level::Error, format!("edit refused: {e}")),
+                }
             }
+            Command::Snap(id) => self.queue_refit(id, None, false),
             Command::Move(id, d) => {
                 let e = Edit::translate(&s.plan, id, d);
                 s.apply(e);
@@ -289,6 +336,7 @@ impl App {
                     let e = Edit::add(&s.plan, crate::plan::Block::new(id, t, p, DMat3::IDENTITY));
                     if s.apply(e) {
                         s.select(Some(id));
+                        self.queue_refit(id, None, true);
                     }
                 }
             }

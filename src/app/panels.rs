@@ -72,11 +72,24 @@ impl Default for PanelState {
     }
 }
 
-/// Per-block checks: low fitness, and near-duplicates (centres closer than a third of the
-/// smaller block's diameter). Volume overlap with neighbours is not checked yet.
+/// Blocks reaching deeper than this into a neighbour are flagged (m).
+pub const OVERLAP_M: f32 = 0.05;
+
+/// Per-block checks: low fitness, unknown type, near-duplicates (centres closer than a
+/// third of the smaller block's diameter) and volume overlap with a neighbour (one
+/// block's surface more than [`OVERLAP_M`] inside the other's solid, by parry).
 pub fn block_checks(app: &App) -> std::collections::HashMap<u32, String> {
+    use crate::geom::overlap::{penetration_depth, solid};
     let s = &app.session;
     let diameter = |b: &Block| s.catalog.as_ref().and_then(|c| c.get(&b.type_name)).map_or(1.0, |t| t.diameter);
+    let mut solids = std::collections::HashMap::new();
+    if let Some(c) = &s.catalog {
+        for t in &c.blocks {
+            if let Some(m) = solid(&t.mesh.vertices, &t.mesh.triangles) {
+                solids.insert(t.name.as_str(), (t, m));
+            }
+        }
+    }
     let mut out = std::collections::HashMap::new();
     for (i, a) in s.plan.blocks.iter().enumerate() {
         let mut flags = Vec::new();
@@ -87,8 +100,22 @@ pub fn block_checks(app: &App) -> std::collections::HashMap<u32, String> {
             flags.push("unknown type".to_string());
         }
         for (j, b) in s.plan.blocks.iter().enumerate() {
-            if i != j && a.position_vec().distance(b.position_vec()) < diameter(a).min(diameter(b)) / 3.0 {
+            if i == j {
+                continue;
+            }
+            let d = a.position_vec().distance(b.position_vec());
+            if d < diameter(a).min(diameter(b)) / 3.0 {
                 flags.push(format!("near {}", b.id));
+            } else if d < 0.5 * (diameter(a) + diameter(b))
+                && let (Some((ta, _)), Some((_, mb))) = (solids.get(a.type_name.as_str()), solids.get(b.type_name.as_str()))
+            {
+                // A's samples into B's frame: R_bᵀ (R_a p + t_a − t_b), relative positions in f64.
+                let (ra, rb_t) = (a.rotation_matrix(), b.rotation_matrix().transpose());
+                let dt = a.position_vec() - b.position_vec();
+                let depth = penetration_depth(&ta.samples, |p| (rb_t * (ra * p.as_dvec3() + dt)).as_vec3(), mb);
+                if depth > OVERLAP_M {
+                    flags.push(format!("overlaps {} by {:.0} cm", b.id, 100.0 * depth));
+                }
             }
         }
         if !flags.is_empty() {
@@ -428,7 +455,11 @@ fn inspector_ui(app: &mut App, ui: &mut egui::Ui) {
         });
     });
     ui.label(format!("fitness {:.3} · rmse {:.4} m · {} points · {}", b.fitness, b.rmse, b.points, b.status.name()));
-    ui.label("(type changes keep the pose; refitting waits for the pose stage)");
+    ui.horizontal(|ui| {
+        if ui.button("Snap to points").on_hover_text("ICP from the current pose (also runs after a type change)").clicked() {
+            app.commands.push(Command::Snap(id));
+        }
+    });
     ui.separator();
     ui.label("position (survey, m)");
     let p = b.position_vec();

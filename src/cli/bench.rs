@@ -70,6 +70,9 @@ pub enum BenchCommand {
     /// rotations on a grid, seen by a simulated sensor (visibility + Gaussian noise), the
     /// truth labels as segments.
     Fit(FitBench),
+    /// Time of segmentation and of the whole `detect` on a survey (optionally enlarged by
+    /// copies laid side by side), per stage.
+    Detect(super::bench_detect::DetectBench),
 }
 
 /// Arguments of `blockscan bench fit`.
@@ -129,6 +132,7 @@ struct ReadResult {
 /// Runs `blockscan bench`.
 pub fn run(args: BenchArgs) -> Result<()> {
     match args.command {
+        BenchCommand::Detect(a) => super::bench_detect::run(a),
         BenchCommand::Synth { blocks, scenes, seed, catalog, types, placement, profile, keep, json } => {
             super::bench_synth::run(super::bench_synth::Options { blocks, scenes, seed, catalog, types, placement, profile, keep, json })
         }

@@ -2,6 +2,7 @@
 //! Each has an `Args` struct (clap) and a `run` function returning `anyhow::Result`.
 
 pub mod bench;
+pub mod bench_detect;
 pub mod bench_synth;
 pub mod blocks;
 pub mod convert;

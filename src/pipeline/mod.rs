@@ -5,6 +5,7 @@
 //! labels. Stages report progress and stop at the next check when `cancel` is set.
 
 pub mod refine;
+pub mod snap;
 
 use crate::catalog::Catalog;
 use crate::cli::fit::{FitOptions, Segment, block_of, fit_all, load_models};
@@ -99,6 +100,21 @@ pub struct Detection {
     pub times: DetectTimes,
 }
 
+/// Every point of a scene (clouds in order, scene-local) with its sensor code (0 UAV,
+/// 1 MBES, 2 other): the per-point `sensor` field where there is one, else the cloud's.
+pub fn survey_points(scene: &Scene) -> (Vec<Vec3>, Vec<i32>) {
+    let mut points = Vec::with_capacity(scene.len());
+    let mut sensor = Vec::with_capacity(scene.len());
+    for c in &scene.clouds {
+        let per_point = c.field("sensor");
+        for (i, p) in c.points.iter().enumerate() {
+            points.push(*p);
+            sensor.push(per_point.and_then(|f| f.values.get_f64(i)).map(|v| v as i32).unwrap_or(c.sensor.code()));
+        }
+    }
+    (points, sensor)
+}
+
 /// Runs segmentation and pose on a scene. `progress(stage, share)` is called as work
 /// goes; `cancel` makes it return an error at the next stage boundary or tile.
 pub fn detect(
@@ -109,15 +125,7 @@ pub fn detect(
     progress: &(dyn Fn(Stage, f32) + Sync),
     cancel: &AtomicBool,
 ) -> Result<Detection> {
-    let mut points = Vec::with_capacity(scene.len());
-    let mut sensor = Vec::with_capacity(scene.len());
-    for c in &scene.clouds {
-        let per_point = c.field("sensor");
-        for (i, p) in c.points.iter().enumerate() {
-            points.push(*p);
-            sensor.push(per_point.and_then(|f| f.values.get_f64(i)).map(|v| v as i32).unwrap_or(c.sensor.code()));
-        }
-    }
+    let (points, sensor) = survey_points(scene);
     if points.is_empty() {
         bail!("the scene has no points");
     }

@@ -129,6 +129,14 @@ impl<'a> Survey<'a> {
         if self.sensor.get(i) == Some(&1) { p.mbes_tolerance_m } else { p.uav_tolerance_m }
     }
 
+    /// Indices of the points within `radius` of `centre`, ascending.
+    pub fn within(&self, centre: Vec3, radius: f32) -> Vec<u32> {
+        let found = self.tree.query(&centre.to_array()).within::<SquaredEuclidean<f32>>(radius * radius).unsorted().execute();
+        let mut out: Vec<u32> = found.iter().map(|n| n.item as u32).collect();
+        out.sort_unstable();
+        out
+    }
+
     /// Points within tolerance of the block's posed surface: (index, distance).
     fn explained(&self, model: &PoseModel, rotation: DMat3, position: DVec3, p: &RefineParams) -> Vec<(u32, f32)> {
         self.explained_and_inside(model, rotation, position, p).0
@@ -137,7 +145,7 @@ impl<'a> Survey<'a> {
     /// [`Self::explained`], and the number of points inside the posed solid deeper than
     /// the tolerance: observed surface inside a block means the block is not there (a fit
     /// sunk into the ground or spanning two blocks).
-    fn explained_and_inside(&self, model: &PoseModel, rotation: DMat3, position: DVec3, p: &RefineParams) -> (Vec<(u32, f32)>, usize) {
+    pub fn explained_and_inside(&self, model: &PoseModel, rotation: DMat3, position: DVec3, p: &RefineParams) -> (Vec<(u32, f32)>, usize) {
         let reach = 0.5 * model.diameter + p.mbes_tolerance_m.max(p.uav_tolerance_m);
         let rt = rotation.transpose();
         let found = self.tree.query(&position.as_vec3().to_array()).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();

@@ -150,14 +150,10 @@ fn robust_sigma(mut d: Vec<f64>) -> f64 {
 /// surface sample of one block inside the mesh of another (m), and the pair (instance
 /// ids). Pairs farther apart than their half diameters are skipped.
 pub fn max_interpenetration(types: &[&crate::catalog::BlockType], blocks: &[super::PlacedBlock]) -> Result<(f64, Option<(usize, usize)>)> {
-    use parry3d::query::PointQuery;
-    use parry3d::shape::{TriMesh, TriMeshFlags};
-    let meshes: Vec<TriMesh> = types
+    use crate::geom::overlap::{penetration_depth, solid};
+    let meshes: Vec<parry3d::shape::TriMesh> = types
         .iter()
-        .map(|t| {
-            TriMesh::with_flags(t.mesh.vertices.clone(), t.mesh.triangles.clone(), TriMeshFlags::ORIENTED)
-                .map_err(|e| anyhow::anyhow!("block {}: {e}", t.name))
-        })
+        .map(|t| solid(&t.mesh.vertices, &t.mesh.triangles).ok_or_else(|| anyhow::anyhow!("block {}: not a valid mesh", t.name)))
         .collect::<Result<_>>()?;
     let pairs: Vec<(usize, usize)> = (0..blocks.len())
         .flat_map(|i| (0..blocks.len()).filter(move |&j| j != i).map(move |j| (i, j)))
@@ -171,16 +167,8 @@ pub fn max_interpenetration(types: &[&crate::catalog::BlockType], blocks: &[supe
         .par_iter()
         .map(|&(i, j)| {
             let (a, b) = (&blocks[i], &blocks[j]);
-            let mesh_b = &meshes[b.type_index];
-            let mut deepest = 0.0f64;
-            for (p, _) in &types[a.type_index].samples {
-                let world = a.world_from_block(*p);
-                let in_b = b.rotation.inverse() * (world - b.translation);
-                let proj = mesh_b.project_local_point(in_b, false);
-                if proj.is_inside {
-                    deepest = deepest.max(proj.point.distance(in_b) as f64);
-                }
-            }
+            let inverse = b.rotation.inverse();
+            let deepest = penetration_depth(&types[a.type_index].samples, |p| inverse * (a.world_from_block(p) - b.translation), &meshes[b.type_index]) as f64;
             (deepest, (i + 1, j + 1))
         })
         .reduce(|| (0.0, (0, 0)), |x, y| if y.0 > x.0 { y } else { x });

@@ -1,0 +1,129 @@
+//! `blockscan bench detect`: time of segmentation alone and of the whole `detect` on a
+//! survey, optionally enlarged by laying copies of it side by side (a 1M-point survey
+//! from a 125k-point scene), printed as a table.
+
+use crate::catalog::Catalog;
+use crate::cloud::{FieldValues, Input, Scene};
+use crate::pipeline::refine::RefineParams;
+use crate::pipeline::{DetectOptions, Segmentation, detect};
+use crate::segment::classical::RegionGrowing;
+use anyhow::{Result, bail};
+use glam::Vec3;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+/// Arguments of `blockscan bench detect`.
+#[derive(clap::Args, Debug)]
+pub struct DetectBench {
+    /// Survey clouds (e.g. a `blockscan synth` scene).
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
+    /// Copies of the survey laid side by side along x (1 = as read).
+    #[arg(long, default_value_t = 1)]
+    pub copies: usize,
+    /// Segmentation model folder.
+    #[arg(long, default_value = super::detect::DEFAULT_MODEL)]
+    pub model: PathBuf,
+    /// Block catalog.
+    #[arg(long, default_value = "assets/blocks/catalog.toml")]
+    pub catalog: PathBuf,
+    /// Candidate types.
+    #[arg(long, value_delimiter = ',', default_value = "TP4,TP8")]
+    pub types: Vec<String>,
+    /// Time segmentation only (no pose, no refinement).
+    #[arg(long)]
+    pub segment_only: bool,
+    /// PPF model cache folder (default: the user cache).
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
+}
+
+/// The survey laid out `copies` times along x, a gap of 1 m between copies.
+fn enlarged(scene: Scene, copies: usize) -> Scene {
+    if copies <= 1 {
+        return scene;
+    }
+    let (mut lo, mut hi) = (f32::MAX, f32::MIN);
+    for c in &scene.clouds {
+        for p in &c.points {
+            lo = lo.min(p.x);
+            hi = hi.max(p.x);
+        }
+    }
+    let width = (hi - lo).max(0.0) + 1.0;
+    let mut out = scene.clone();
+    for c in &mut out.clouds {
+        let original = c.points.clone();
+        let fields = c.fields.clone();
+        for k in 1..copies {
+            let dx = Vec3::new(k as f32 * width, 0.0, 0.0);
+            c.points.extend(original.iter().map(|p| *p + dx));
+        }
+        c.normals = None;
+        c.colors = None;
+        for (f, orig) in c.fields.iter_mut().zip(&fields) {
+            for _ in 1..copies {
+                match (&mut f.values, &orig.values) {
+                    (FieldValues::Int(v), FieldValues::Int(o)) => v.extend_from_slice(o),
+                    (FieldValues::Float(v), FieldValues::Float(o)) => v.extend_from_slice(o),
+                    (FieldValues::Double(v), FieldValues::Double(o)) => v.extend_from_slice(o),
+                    _ => {}
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Runs `blockscan bench detect`.
+pub fn run(args: DetectBench) -> Result<()> {
+    let inputs: Vec<Input> = args.files.iter().map(|p| Input { path: p.clone(), sensor: None }).collect();
+    let (scene, _) = Scene::read(&inputs)?;
+    let scene = enlarged(scene, args.copies);
+    let points: Vec<Vec3> = scene.clouds.iter().flat_map(|c| c.points.iter().copied()).collect();
+    if points.is_empty() {
+        bail!("no points");
+    }
+    let cancel = AtomicBool::new(false);
+    println!("| survey | points | stage | seconds |");
+    println!("|---|---:|---|---:|");
+    let name = format!("{} × {}", args.files.first().and_then(|f| f.file_name()).map(|n| n.to_string_lossy().to_string()).unwrap_or_default(), args.copies);
+    if args.segment_only {
+        #[cfg(feature = "learn")]
+        {
+            let mut sensor = Vec::with_capacity(points.len());
+            for c in &scene.clouds {
+                let per_point = c.field("sensor");
+                sensor.extend((0..c.points.len()).map(|i| per_point.and_then(|f| f.values.get_f64(i)).map(|v| v as i32).unwrap_or(c.sensor.code())));
+            }
+            let segmenter = crate::segment::infer::Segmenter::load(&args.model)?;
+            let t = Instant::now();
+            let s = segmenter.segment(&points, &sensor, 1, &|_| {}, &cancel)?;
+            println!("| {name} | {} | segmentation ({} tiles, {} instances) | {:.2} |", points.len(), s.tiles, s.instances, t.elapsed().as_secs_f64());
+            return Ok(());
+        }
+        #[cfg(not(feature = "learn"))]
+        bail!("this build has no network (feature `learn`)");
+    }
+    let catalog = Catalog::load(&args.catalog)?;
+    let segmentation = if args.model.join("model.bpk").is_file() { Segmentation::Network(args.model.clone()) } else { Segmentation::Classical(RegionGrowing::default()) };
+    let options = DetectOptions {
+        segmentation,
+        types: Some(args.types.clone()),
+        model_cache: args.cache.clone().unwrap_or_else(super::fit::default_cache_dir),
+        seed: 1,
+        min_points: 50,
+        refine: Some(RefineParams::default()),
+    };
+    let t = Instant::now();
+    let d = detect(&scene, &catalog, &args.catalog.display().to_string(), &options, &|_, _| {}, &cancel)?;
+    let total = t.elapsed().as_secs_f64();
+    let n = points.len();
+    println!("| {name} | {n} | segmentation | {:.2} |", d.times.segment.as_secs_f64());
+    println!("| {name} | {n} | PPF models | {:.2} |", d.times.models.as_secs_f64());
+    println!("| {name} | {n} | pose + type ({} segments) | {:.2} |", d.segments, d.times.pose.as_secs_f64());
+    println!("| {name} | {n} | refinement ({} blocks) | {:.2} |", d.plan.blocks.len(), d.times.refine.as_secs_f64());
+    println!("| {name} | {n} | **detect, total** | **{total:.2}** |");
+    Ok(())
+}
