@@ -34,7 +34,10 @@ fn refinement_recovers_blocks_of_a_merged_segment() {
     let params = FitParams::default();
     let fit = fit_segment(&first, None, &models, &params, 1).unwrap();
     let blocks = vec![Fitted { id: 1, model: 0, fit }];
-    let refit = |pts: &[Vec3], id: i32| fit_segment(pts, None, &models, &params, id as u64).ok().map(|fit| Fitted { id, model: 0, fit });
+    let refit = |idx: &[u32], id: i32| {
+        let pts: Vec<Vec3> = idx.iter().map(|&i| points[i as usize]).collect();
+        fit_segment(&pts, None, &models, &params, id as u64).ok().map(|fit| Fitted { id, model: 0, fit })
+    };
     let (found, labels) = refine(&survey, &models, blocks, &segments, &foreground, &RefineParams::default(), &refit);
     assert_eq!(found.len(), 4, "blocks found: {:?}", found.iter().map(|f| f.fit.winner().position).collect::<Vec<_>>());
     for p in &placed {

@@ -208,7 +208,7 @@ fn bench_fit(b: &FitBench) -> Result<()> {
     let cached_s = t.elapsed().as_secs_f64();
     let candidates: Vec<&PoseModel> = models.iter().collect();
 
-    let mut segments: Vec<Segment> = (1..=region.len() as i32).map(|id| Segment { id, points: Vec::new(), sensor: b.sensor }).collect();
+    let mut segments: Vec<Segment> = (1..=region.len() as i32).map(|id| Segment { id, points: Vec::new(), sensor: b.sensor, normals: None }).collect();
     for (p, &id) in points.iter().zip(&ids) {
         if let Some(s) = segments.get_mut(id as usize - 1) {
             s.points.push(*p);
@@ -356,7 +356,7 @@ fn bench_fit_scenes(b: &FitBench) -> Result<()> {
             .into_iter()
             .map(|(id, (points, c))| {
                 let k = (0..3).max_by_key(|&k| (c[k], std::cmp::Reverse(k))).unwrap_or(0);
-                Segment { id, points, sensor: Sensor::from_code(k as i32).unwrap_or(Sensor::Other) }
+                Segment { id, points, sensor: Sensor::from_code(k as i32).unwrap_or(Sensor::Other), normals: None }
             })
             .collect();
         let t = Instant::now();

@@ -71,6 +71,9 @@ pub struct Segment {
     pub points: Vec<Vec3>,
     /// The sensor most of its points come from.
     pub sensor: Sensor,
+    /// Normals of the points (oriented for this segment), when already known; else
+    /// they are estimated from the segment.
+    pub normals: Option<Vec<Vec3>>,
 }
 
 /// PPF settings shared by `fit` and `bench fit`.
@@ -231,7 +234,7 @@ pub fn fit_all(segments: &[Segment], candidates: &[&PoseModel], args: &FitOption
             // Each segment's seed depends on its id only: the plan does not depend on the
             // scheduling or on which other segments exist.
             let seed = args.seed ^ (seg.id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-            let r = fit_segment(&seg.points, None, candidates, &params, seed);
+            let r = fit_segment(&seg.points, seg.normals.as_deref(), candidates, &params, seed);
             bar.inc(1);
             r
         })
@@ -297,7 +300,7 @@ fn segments(scene: &Scene, labels: &[i32]) -> Vec<Segment> {
         .into_iter()
         .map(|(id, (points, counts))| {
             let best = (0..3).max_by_key(|&k| (counts[k], std::cmp::Reverse(k))).unwrap_or(0);
-            Segment { id, points, sensor: Sensor::from_code(best as i32).unwrap_or(Sensor::Other) }
+            Segment { id, points, sensor: Sensor::from_code(best as i32).unwrap_or(Sensor::Other), normals: None }
         })
         .collect()
 }

@@ -155,23 +155,35 @@ pub fn detect(
         bail!("cancelled");
     }
 
+    let normals_started = Instant::now();
+    // Normals once for the whole survey (the pose stage and refinement re-orient them per
+    // point set, as estimating them on the set would).
+    let survey_normals = crate::pose::normals::estimate_normals(&points, crate::pose::FitParams::default().normal_k)?;
+    let normals_of = |idx: &[u32]| -> (Vec<Vec3>, Vec<Vec3>) {
+        let pts: Vec<Vec3> = idx.iter().map(|&i| points[i as usize]).collect();
+        let raw: Vec<Vec3> = idx.iter().map(|&i| survey_normals[i as usize]).collect();
+        let n = crate::pose::normals::orient_all(&pts, &raw);
+        (pts, n)
+    };
     // Segments by id, each with its majority sensor.
-    let mut by_id: BTreeMap<i32, (Vec<Vec3>, [usize; 3])> = BTreeMap::new();
+    let mut by_id: BTreeMap<i32, (Vec<u32>, [usize; 3])> = BTreeMap::new();
     for (i, &l) in labels.iter().enumerate() {
         if l >= 0 {
             let e = by_id.entry(l).or_default();
-            e.0.push(points[i]);
+            e.0.push(i as u32);
             e.1[(sensor[i].clamp(0, 2)) as usize] += 1;
         }
     }
     let segments: Vec<Segment> = by_id
         .into_iter()
-        .map(|(id, (pts, counts))| {
+        .map(|(id, (idx, counts))| {
             let s = if counts[1] > counts[0] && counts[1] >= counts[2] { Sensor::Mbes } else if counts[0] >= counts[2] { Sensor::Uav } else { Sensor::Other };
-            Segment { id, points: pts, sensor: s }
+            let (pts, normals) = normals_of(&idx);
+            Segment { id, points: pts, sensor: s, normals: Some(normals) }
         })
         .collect();
 
+    let normals_time = normals_started.elapsed();
     let t = Instant::now();
     let model_params = ModelParams::default();
     let models = load_models(catalog, options.types.as_deref(), &model_params, &options.model_cache)?;
@@ -182,7 +194,7 @@ pub fn detect(
     let fit_options = FitOptions { seed: options.seed, noise: None, min_points: options.min_points, model: model_params, references: None };
     let (fits, _) = fit_all(&segments, &candidates, &fit_options, false);
     progress(Stage::Pose, 1.0);
-    let pose_time = t.elapsed();
+    let pose_time = t.elapsed() + normals_time;
 
     let mut skipped = Vec::new();
     let mut fitted: Vec<refine::Fitted> = Vec::new();
@@ -210,13 +222,14 @@ pub fn detect(
     let fitted = match (&options.refine, &survey) {
         (Some(params), Some(survey)) => {
             progress(Stage::Refine, 0.0);
-            let refit = |pts: &[Vec3], id: i32| -> Option<refine::Fitted> {
+            let refit = |idx: &[u32], id: i32| -> Option<refine::Fitted> {
                 let mut fp = crate::pose::FitParams::for_sensor(Sensor::Uav);
                 fp.min_points = options.min_points;
                 fp.model = model_params;
                 let seed = options.seed ^ (id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-                let f = crate::pose::fit_segment(pts, None, &candidates, &fp, seed).ok()?;
-                plausible(&f, pts, catalog).ok()?;
+                let (pts, normals) = normals_of(idx);
+                let f = crate::pose::fit_segment(&pts, Some(&normals), &candidates, &fp, seed).ok()?;
+                plausible(&f, &pts, catalog).ok()?;
                 Some(refine::Fitted { id, model: model_index(&f)?, fit: f })
             };
             // Leftovers are looked for among the block points: the network's block/ground

@@ -1,6 +1,7 @@
 //! Fit-driven refinement: once blocks are fitted, the posed models — not the segments —
 //! decide which points belong to which block.
 //!
+//! 0. The tolerances follow the survey's noise ([`calibrate`]).
 //! 1. Each fitted block gathers the survey points within the sensor's tolerance of its
 //!    posed mesh (its *explained* points) and is re-refined by ICP on them, so a block
 //!    found from part of its points (a segment cut short or merged with a neighbour) ends
@@ -59,6 +60,9 @@ pub struct RefineParams {
     /// The first round of step 4 also fits a ball of all points around every accepted
     /// block (more rounds of it gained nothing on the held-out scenes).
     pub rehypothesise: bool,
+    /// … when more than this share of the foreground points around the block is
+    /// unexplained.
+    pub rehypothesise_unexplained: f32,
     /// Rounds of fitting leftovers (step 4).
     pub leftover_rounds: usize,
     /// A block with more than this share of its surface in observed free space is wrong.
@@ -69,7 +73,7 @@ pub struct RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.02, leftover_rounds: 2, rehypothesise: true, max_free_space: 0.1, free_space_margin_m: 0.1 }
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.02, leftover_rounds: 2, rehypothesise: true, rehypothesise_unexplained: 0.1, max_free_space: 0.1, free_space_margin_m: 0.1 }
     }
 }
 
@@ -168,6 +172,9 @@ impl<'a> Survey<'a> {
     }
 }
 
+/// Most points used to polish a block.
+pub const POLISH_POINTS: usize = 600;
+
 /// Re-refines a block by ICP on the points near its posed surface (within `window`).
 fn polish(survey: &Survey, model: &PoseModel, f: &mut Fitted, p: &RefineParams) {
     let window = RefineParams { uav_tolerance_m: 2.0 * p.uav_tolerance_m, mbes_tolerance_m: 2.0 * p.mbes_tolerance_m, ..*p };
@@ -175,12 +182,14 @@ fn polish(survey: &Survey, model: &PoseModel, f: &mut Fitted, p: &RefineParams) 
     if near.len() < p.min_points {
         return;
     }
-    let pts: Vec<Vec3> = near.iter().map(|&(i, _)| survey.points[i as usize]).collect();
+    // A deterministic subset is enough for a pose that is already close.
+    let stride = near.len().div_ceil(POLISH_POINTS).max(1);
+    let pts: Vec<Vec3> = near.iter().step_by(stride).map(|&(i, _)| survey.points[i as usize]).collect();
     let tol = p.uav_tolerance_m;
     let params = IcpParams { iterations: 15, trim_start: 2.0 * p.mbes_tolerance_m, trim_end: tol, huber: 0.5 * tol, coarse_points: pts.len() };
     let r = icp_refine(&model.surface, &pts, f.rotation(), f.position(), &params);
     // Keep the refined pose only when it stays close (ICP on a window cannot jump blocks).
-    if r.translation.distance(f.position()) < 0.1 * model.diameter as f64 && r.inliers * 2 >= near.len() {
+    if r.translation.distance(f.position()) < 0.1 * model.diameter as f64 && r.inliers * 2 >= pts.len() {
         let w = f.fit.best.min(f.fit.fits.len().saturating_sub(1));
         if let Some(win) = f.fit.fits.get_mut(w) {
             win.rotation = model.symmetry.canonical(r.rotation);
@@ -191,17 +200,23 @@ fn polish(survey: &Survey, model: &PoseModel, f: &mut Fitted, p: &RefineParams) 
 
 /// One round of steps 1–3: polishes, removes duplicates, assigns points. Returns the
 /// accepted blocks and the label (block id) per point.
-fn assign(survey: &Survey, models: &[&PoseModel], blocks: Vec<Fitted>, p: &RefineParams) -> (Vec<Fitted>, Vec<i32>) {
+fn assign(survey: &Survey, models: &[&PoseModel], blocks: Vec<Fitted>, polished: &mut std::collections::HashSet<i32>, p: &RefineParams) -> (Vec<Fitted>, Vec<i32>) {
     let mut blocks = blocks;
-    blocks.par_iter_mut().for_each(|f| {
+    let t0 = std::time::Instant::now();
+    blocks.par_iter_mut().filter(|f| !polished.contains(&f.id)).for_each(|f| {
         if let Some(m) = models.get(f.model) {
             polish(survey, m, f, p);
         }
     });
+    polished.extend(blocks.iter().map(|f| f.id));
+    let t1 = std::time::Instant::now();
     let (explained, inside): (Vec<Vec<(u32, f32)>>, Vec<usize>) = blocks
         .par_iter()
         .map(|f| models.get(f.model).map(|m| survey.explained_and_inside(m, f.rotation(), f.position(), p)).unwrap_or_default())
         .unzip();
+    if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
+        eprintln!("refine timing: polish {:.2} s, explain {:.2} s ({} blocks)", (t1 - t0).as_secs_f64(), t1.elapsed().as_secs_f64(), blocks.len());
+    }
     let mut order: Vec<usize> = (0..blocks.len()).collect();
     let weight = |k: usize| blocks[k].fit.winner().scores.fitness * explained[k].len() as f64;
     order.sort_by(|&a, &b| weight(b).total_cmp(&weight(a)).then(blocks[a].id.cmp(&blocks[b].id)));
@@ -249,10 +264,49 @@ fn assign(survey: &Survey, models: &[&PoseModel], blocks: Vec<Fitted>, p: &Refin
     (keep, labels)
 }
 
+/// The tolerances fitted to the survey's noise: per sensor, σ is estimated from the
+/// distances of the points near the best blocks' surfaces (median / 0.6745 of the
+/// unsigned distances within 0.15 m), and a tolerance below 3.5 σ is raised to it.
+pub fn calibrate(survey: &Survey, models: &[&PoseModel], blocks: &[Fitted], p: &RefineParams) -> RefineParams {
+    const WINDOW_M: f32 = 0.15;
+    let wide = RefineParams { uav_tolerance_m: WINDOW_M, mbes_tolerance_m: WINDOW_M, ..*p };
+    let mut best: Vec<&Fitted> = blocks.iter().collect();
+    best.sort_by(|a, b| b.fit.winner().scores.fitness.total_cmp(&a.fit.winner().scores.fitness).then(a.id.cmp(&b.id)));
+    best.truncate(60);
+    let found: Vec<Vec<(u32, f32)>> = best
+        .par_iter()
+        .filter_map(|f| models.get(f.model).map(|m| survey.explained(m, f.rotation(), f.position(), &wide)))
+        .collect();
+    let mut by_sensor: [Vec<f32>; 2] = [Vec::new(), Vec::new()];
+    for (i, d) in found.into_iter().flatten() {
+        let k = if survey.sensor.get(i as usize) == Some(&1) { 1 } else { 0 };
+        by_sensor[k].push(d);
+    }
+    let sigma = |v: &mut Vec<f32>| -> Option<f32> {
+        if v.len() < 500 {
+            return None;
+        }
+        v.sort_by(f32::total_cmp);
+        Some(v[v.len() / 2] / 0.6745)
+    };
+    let mut out = *p;
+    if let Some(s) = sigma(&mut by_sensor[0]) {
+        out.uav_tolerance_m = p.uav_tolerance_m.max(3.5 * s);
+    }
+    if let Some(s) = sigma(&mut by_sensor[1]) {
+        out.mbes_tolerance_m = p.mbes_tolerance_m.max(3.5 * s);
+    }
+    if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
+        eprintln!("refine: tolerances UAV {:.3} m, MBES {:.3} m", out.uav_tolerance_m, out.mbes_tolerance_m);
+    }
+    out
+}
+
 /// Refines fitted blocks against the whole survey (see the module notes). `segments`
 /// are the segmentation's labels and `foreground` says which points may be block points
-/// (step 4 seeds from unexplained foreground points, by segment and plan cell); `refit(points, id)` fits a new
-/// block on leftover points and returns it when plausible. Returns the blocks and
+/// (step 4 seeds from unexplained foreground points, by segment and plan cell);
+/// `refit(indices, id)` fits a new block on those survey points and returns it when
+/// plausible. Returns the blocks and
 /// per-point labels.
 pub fn refine(
     survey: &Survey,
@@ -261,9 +315,12 @@ pub fn refine(
     segments: &[i32],
     foreground: &[bool],
     p: &RefineParams,
-    refit: &(dyn Fn(&[Vec3], i32) -> Option<Fitted> + Sync),
+    refit: &(dyn Fn(&[u32], i32) -> Option<Fitted> + Sync),
 ) -> (Vec<Fitted>, Vec<i32>) {
-    let (mut blocks, mut labels) = assign(survey, models, blocks, p);
+    let calibrated = calibrate(survey, models, &blocks, p);
+    let p = &calibrated;
+    let mut polished = std::collections::HashSet::new();
+    let (mut blocks, mut labels) = assign(survey, models, blocks, &mut polished, p);
     let reach = models.iter().map(|m| m.diameter).fold(0.0f32, f32::max) * 0.5;
     let mut next_id = blocks.iter().map(|f| f.id).chain(segments.iter().copied()).max().unwrap_or(0) + 1;
     for round in 0..p.leftover_rounds {
@@ -282,7 +339,7 @@ pub fn refine(
         let mut pieces: Vec<Vec<u32>> = pieces.into_values().filter(|v| v.len() >= p.min_points / 2).collect();
         pieces.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
         let mut used = vec![false; survey.points.len()];
-        let mut balls: Vec<Vec<Vec3>> = Vec::new();
+        let mut balls: Vec<Vec<u32>> = Vec::new();
         for piece in pieces {
             if piece.iter().filter(|&&i| used[i as usize]).count() * 2 > piece.len() {
                 continue;
@@ -302,7 +359,7 @@ pub fn refine(
             }
             let mut ball = ball;
             ball.sort_unstable();
-            balls.push(ball.iter().map(|&i| survey.points[i as usize]).collect());
+            balls.push(ball);
         }
         if round == 0 && p.rehypothesise {
             // Every accepted block also seeds a ball of all points around it: a block
@@ -313,19 +370,26 @@ pub fn refine(
                 let r = 0.8 * reach;
                 let found = survey.tree.query(&c.to_array()).within::<SquaredEuclidean<f32>>(r * r).unsorted().execute();
                 let mut ball: Vec<u32> = found.iter().map(|n| n.item as u32).filter(|&i| foreground.get(i as usize).copied().unwrap_or(false)).collect();
-                if ball.len() >= 2 * p.min_points {
+                // Where the accepted blocks explain nearly everything around, there is
+                // nothing for a competing hypothesis to win.
+                let unexplained = ball.iter().filter(|&&i| labels[i as usize] < 0).count();
+                if ball.len() >= 2 * p.min_points && unexplained as f32 > p.rehypothesise_unexplained * ball.len() as f32 {
                     ball.sort_unstable();
-                    balls.push(ball.iter().map(|&i| survey.points[i as usize]).collect());
+                    balls.push(ball);
                 }
             }
         }
+        let tf = std::time::Instant::now();
         let extra: Vec<Fitted> = balls.par_iter().enumerate().filter_map(|(k, pts)| refit(pts, next_id + k as i32)).collect();
         next_id += balls.len() as i32;
+        if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
+            eprintln!("refine timing: {} balls fitted in {:.2} s → {} blocks", balls.len(), tf.elapsed().as_secs_f64(), extra.len());
+        }
         if extra.is_empty() {
             break;
         }
         blocks.extend(extra);
-        (blocks, labels) = assign(survey, models, blocks, p);
+        (blocks, labels) = assign(survey, models, blocks, &mut polished, p);
     }
     (blocks, labels)
 }

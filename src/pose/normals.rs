@@ -29,8 +29,9 @@ pub fn estimate_normals(points: &[Vec3], k: usize) -> Result<Vec<Vec3>, PoseErro
         .map_err(|e| PoseError::Index { message: format!("{e:?}") })?;
     let k = NonZero::new(k.clamp(3, 64).min(points.len())).ok_or(PoseError::TooFewPoints { points: 0, needed: 3 })?;
     let centroid = points.iter().fold(Vec3::ZERO, |a, &p| a + p) / points.len() as f32;
+    use rayon::prelude::*;
     Ok(points
-        .iter()
+        .par_iter()
         .map(|p| {
             let nn = tree.query(&p.to_array()).nearest_n::<SquaredEuclidean<f32>>(k).execute();
             let neighbours = nn.iter().filter_map(|r| points.get(r.item as usize).copied());
@@ -62,6 +63,13 @@ fn pca_normal(points: impl Iterator<Item = Vec3> + Clone) -> Option<Vec3> {
     let (imin, _) = eig.eigenvalues.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1))?;
     let v = eig.eigenvectors.column(imin);
     Vec3::new(v[0], v[1], v[2]).try_normalize()
+}
+
+/// Normals estimated over a larger set (a whole survey) re-oriented for a subset of it as
+/// [`estimate_normals`] would orient them: about the subset's centroid.
+pub fn orient_all(points: &[Vec3], normals: &[Vec3]) -> Vec<Vec3> {
+    let centroid = points.iter().fold(Vec3::ZERO, |a, &p| a + p) / points.len().max(1) as f32;
+    points.iter().zip(normals).map(|(p, n)| orient(*n, *p, centroid)).collect()
 }
 
 /// Orients `n` at `p` towards the sensor (see the module notes).

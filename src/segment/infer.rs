@@ -48,6 +48,22 @@ pub struct Segmentation {
     pub centres: usize,
 }
 
+/// What one tile gave.
+struct TileRun {
+    /// Instances owned by the tile (global point indices).
+    members: Vec<Vec<u32>>,
+    /// Points the network called block points.
+    foreground: Vec<u32>,
+    /// Highest centre score.
+    max_score: f32,
+    /// Sampled points called block points.
+    block_points: usize,
+    /// Points sampled.
+    sampled: usize,
+    /// Centres found.
+    centres: usize,
+}
+
 /// Minimum points of a kept instance.
 pub const MIN_INSTANCE_POINTS: usize = 30;
 
@@ -71,65 +87,40 @@ impl Segmenter {
 
     /// Segments points (scene-local metres) with their sensor codes (0 UAV, 1 MBES).
     /// `progress` gets the share of tiles done; `cancel` stops between tiles (an error).
-    pub fn segment(&self, points: &[Vec3], sensor: &[i32], seed: u64, progress: &dyn Fn(f32), cancel: &AtomicBool) -> Result<Segmentation> {
+    /// Tiles run in parallel (rayon); the result does not depend on the scheduling.
+    pub fn segment(&self, points: &[Vec3], sensor: &[i32], seed: u64, progress: &(dyn Fn(f32) + Sync), cancel: &AtomicBool) -> Result<Segmentation> {
+        use rayon::prelude::*;
         let c = &self.config;
         let h = c.ref_height_m as f32;
         let (size, overlap) = (c.tile_size_h as f32 * h, c.tile_overlap_h as f32 * h);
         let tiles = make_tiles(points, size, overlap);
-        // Candidate instances: (owner score = points, global point indices).
+        let done = std::sync::atomic::AtomicUsize::new(0);
+        let runs: Vec<Result<Option<TileRun>>> = tiles
+            .par_iter()
+            .enumerate()
+            .map(|(t, square)| {
+                if cancel.load(Ordering::Relaxed) {
+                    bail!("cancelled");
+                }
+                let r = self.run_tile(points, sensor, seed, t, square, overlap);
+                progress(done.fetch_add(1, Ordering::Relaxed) as f32 / tiles.len().max(1) as f32);
+                r
+            })
+            .collect();
+        // Candidate instances (global point indices), in tile order.
         let mut candidates: Vec<Vec<u32>> = Vec::new();
         let mut foreground = vec![false; points.len()];
         let (mut max_score, mut block_points, mut sampled, mut centre_count) = (0.0f32, 0usize, 0usize, 0usize);
-        for (t, square) in tiles.iter().enumerate() {
-            let tile = &square.points;
-            if cancel.load(Ordering::Relaxed) {
-                bail!("cancelled");
+        for run in runs {
+            let Some(run) = run? else { continue };
+            for i in run.foreground {
+                foreground[i as usize] = true;
             }
-            progress(t as f32 / tiles.len().max(1) as f32);
-            if tile.len() < MIN_INSTANCE_POINTS {
-                continue;
-            }
-            let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (t as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-            let sample = sample_tile(points, &|i| sensor.get(i).copied().unwrap_or(2), tile, c.points_per_tile, c.k * c.dilation.max(1), h, &mut rng);
-            let n = c.points_per_tile;
-            let x = Tensor::<2>::from_data(TensorData::new(sample.inputs.clone(), [n, SegmentConfig::INPUTS]), &self.device);
-            let (near, wide) = sample.graphs(c.k, c.dilation, 0);
-            let out = self.model.forward(x, &Graphs::new(near, wide, &self.device), 1, c.k);
-            let score: Vec<f32> = out.score.into_data().try_to_vec::<f32>().unwrap_or_default();
-            let block: Vec<f32> = burn::tensor::activation::sigmoid(out.block_logit).into_data().try_to_vec::<f32>().unwrap_or_default();
-            let emb: Vec<f32> = out.embedding.into_data().try_to_vec::<f32>().unwrap_or_default();
-            let off: Vec<f32> = out.offset.into_data().try_to_vec::<f32>().unwrap_or_default();
-            if score.len() != n || block.len() != n || emb.len() != n * c.embed_dim || off.len() != 3 * n {
-                bail!("the network returned outputs of the wrong size");
-            }
-            let o = TileOutputs { local: &sample.local, score: &score, block: &block, embedding: &emb, dim: c.embed_dim, offset: &off };
-            let (labels, centres) = instances(&o, c);
-            max_score = score.iter().copied().fold(max_score, f32::max);
-            block_points += block.iter().filter(|&&b| b > 0.5).count();
-            sampled += n;
-            centre_count += centres.len();
-            let owned: Vec<bool> = centres.iter().map(|&lc| square.core_contains(sample.centre + lc * h, 0.5 * overlap)).collect();
-            // Carry labels to every point of the tile: nearest sampled point.
-            let mut members: Vec<Vec<u32>> = vec![Vec::new(); centres.len()];
-            for &gi in tile.iter() {
-                let p = (points[gi as usize] - sample.centre) / h;
-                let mut best = (f32::INFINITY, -1i32);
-                let mut nearest = 0;
-                for (si, q) in sample.local.iter().enumerate() {
-                    let d = p.distance_squared(*q);
-                    if d < best.0 {
-                        best = (d, labels[si]);
-                        nearest = si;
-                    }
-                }
-                if block[nearest] > 0.5 {
-                    foreground[gi as usize] = true;
-                }
-                if best.1 >= 0 && owned[best.1 as usize] {
-                    members[best.1 as usize].push(gi);
-                }
-            }
-            candidates.extend(members.into_iter().filter(|m| m.len() >= MIN_INSTANCE_POINTS));
+            max_score = max_score.max(run.max_score);
+            block_points += run.block_points;
+            sampled += run.sampled;
+            centre_count += run.centres;
+            candidates.extend(run.members);
         }
         progress(1.0);
         // Larger instances first claim their points; a candidate mostly claimed is dropped.
@@ -155,6 +146,57 @@ impl Segmenter {
             block_share: block_points as f32 / sampled.max(1) as f32,
             centres: centre_count,
         })
+    }
+
+    /// One tile: sample, network, instances, labels carried to every point of the tile by
+    /// its nearest sampled point (kd-tree); `None` for tiles too small to hold a block.
+    fn run_tile(&self, points: &[Vec3], sensor: &[i32], seed: u64, t: usize, square: &super::tiles::Tile, overlap: f32) -> Result<Option<TileRun>> {
+        use kiddo::{ImmutableKdTree, SquaredEuclidean};
+        let c = &self.config;
+        let h = c.ref_height_m as f32;
+        let tile = &square.points;
+        if tile.len() < MIN_INSTANCE_POINTS {
+            return Ok(None);
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (t as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let sample = sample_tile(points, &|i| sensor.get(i).copied().unwrap_or(2), tile, c.points_per_tile, c.k * c.dilation.max(1), h, &mut rng);
+        let n = c.points_per_tile;
+        let x = Tensor::<2>::from_data(TensorData::new(sample.inputs.clone(), [n, SegmentConfig::INPUTS]), &self.device);
+        let (near, wide) = sample.graphs(c.k, c.dilation, 0);
+        let out = self.model.forward(x, &Graphs::new(near, wide, &self.device), 1, c.k);
+        let score: Vec<f32> = out.score.into_data().try_to_vec::<f32>().unwrap_or_default();
+        let block: Vec<f32> = burn::tensor::activation::sigmoid(out.block_logit).into_data().try_to_vec::<f32>().unwrap_or_default();
+        let emb: Vec<f32> = out.embedding.into_data().try_to_vec::<f32>().unwrap_or_default();
+        let off: Vec<f32> = out.offset.into_data().try_to_vec::<f32>().unwrap_or_default();
+        if score.len() != n || block.len() != n || emb.len() != n * c.embed_dim || off.len() != 3 * n {
+            bail!("the network returned outputs of the wrong size");
+        }
+        let o = TileOutputs { local: &sample.local, score: &score, block: &block, embedding: &emb, dim: c.embed_dim, offset: &off };
+        let (labels, centres) = instances(&o, c);
+        let owned: Vec<bool> = centres.iter().map(|&lc| square.core_contains(sample.centre + lc * h, 0.5 * overlap)).collect();
+        let entries: Vec<[f32; 3]> = sample.local.iter().map(|p| p.to_array()).collect();
+        let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&entries).map_err(|e| anyhow::anyhow!("tile index: {e:?}"))?;
+        let mut members: Vec<Vec<u32>> = vec![Vec::new(); centres.len()];
+        let mut foreground = Vec::new();
+        for &gi in tile.iter() {
+            let p = (points[gi as usize] - sample.centre) / h;
+            let nearest = tree.query(&p.to_array()).nearest_one::<SquaredEuclidean<f32>>().execute().item as usize;
+            if block.get(nearest).is_some_and(|&b| b > 0.5) {
+                foreground.push(gi);
+            }
+            let l = labels.get(nearest).copied().unwrap_or(-1);
+            if l >= 0 && owned[l as usize] {
+                members[l as usize].push(gi);
+            }
+        }
+        Ok(Some(TileRun {
+            members: members.into_iter().filter(|m| m.len() >= MIN_INSTANCE_POINTS).collect(),
+            foreground,
+            max_score: score.iter().copied().fold(0.0, f32::max),
+            block_points: block.iter().filter(|&&b| b > 0.5).count(),
+            sampled: n,
+            centres: centres.len(),
+        }))
     }
 
     /// The model's parameters, for reporting.
