@@ -40,7 +40,7 @@ pub enum JobOutput {
         /// What was done, for the undo menu.
         label: String,
         /// The fit (position in the survey frame); `None` when it could not be made.
-        fit: Option<crate::pipeline::snap::Snapped>,
+        fit: Option<Box<crate::pipeline::snap::Snapped>>,
         /// Why there is no fit.
         note: Option<String>,
     },
@@ -96,7 +96,7 @@ pub fn refit(scene: Arc<Scene>, catalog: Arc<Catalog>, id: u32, request: RefitRe
     let Some(mut fit) = found else { return none("too few points near the block to fit it".into()) };
     fit.position += scene.origin;
     r.log(format!("{label}: fitness {:.3}, rmse {:.1} mm over {} points", fit.fitness, 1000.0 * fit.rmse, fit.points));
-    Ok(JobOutput::Refit { id, type_name, label, fit: Some(fit), note: None })
+    Ok(JobOutput::Refit { id, type_name, label, fit: Some(Box::new(fit)), note: None })
 }
 
 /// What the pipeline run produced (the stages that exist today).

@@ -136,7 +136,7 @@ impl<'a> Survey<'a> {
     /// Indices of the points within `radius` of `centre`, ascending.
     pub fn within(&self, centre: Vec3, radius: f32) -> Vec<u32> {
         let found = self.tree.query(&centre.to_array()).within::<SquaredEuclidean<f32>>(radius * radius).unsorted().execute();
-        let mut out: Vec<u32> = found.iter().map(|n| n.item as u32).collect();
+        let mut out: Vec<u32> = found.iter().map(|n| n.item).collect();
         out.sort_unstable();
         out
     }
@@ -173,7 +173,7 @@ impl<'a> Survey<'a> {
 }
 
 /// Most points used to polish a block.
-pub const POLISH_POINTS: usize = 600;
+pub const POLISH_POINTS: usize = 1000;
 
 /// Re-refines a block by ICP on the points near its posed surface (within `window`).
 fn polish(survey: &Survey, model: &PoseModel, f: &mut Fitted, p: &RefineParams) {
@@ -264,9 +264,14 @@ fn assign(survey: &Survey, models: &[&PoseModel], blocks: Vec<Fitted>, polished:
     (keep, labels)
 }
 
+/// The σ [`calibrate`] measures on the default synthetic scenes (UAV, MBES; m): the
+/// default tolerances were tuned there.
+pub const REFERENCE_SIGMA_M: [f32; 2] = [0.019, 0.035];
+
 /// The tolerances fitted to the survey's noise: per sensor, σ is estimated from the
 /// distances of the points near the best blocks' surfaces (median / 0.6745 of the
-/// unsigned distances within 0.15 m), and a tolerance below 3.5 σ is raised to it.
+/// unsigned distances within 0.15 m), and where it exceeds [`REFERENCE_SIGMA_M`] the
+/// tolerance grows in proportion (never shrinks).
 pub fn calibrate(survey: &Survey, models: &[&PoseModel], blocks: &[Fitted], p: &RefineParams) -> RefineParams {
     const WINDOW_M: f32 = 0.15;
     let wide = RefineParams { uav_tolerance_m: WINDOW_M, mbes_tolerance_m: WINDOW_M, ..*p };
@@ -291,10 +296,10 @@ pub fn calibrate(survey: &Survey, models: &[&PoseModel], blocks: &[Fitted], p: &
     };
     let mut out = *p;
     if let Some(s) = sigma(&mut by_sensor[0]) {
-        out.uav_tolerance_m = p.uav_tolerance_m.max(3.5 * s);
+        out.uav_tolerance_m = p.uav_tolerance_m * (s / REFERENCE_SIGMA_M[0]).max(1.0);
     }
     if let Some(s) = sigma(&mut by_sensor[1]) {
-        out.mbes_tolerance_m = p.mbes_tolerance_m.max(3.5 * s);
+        out.mbes_tolerance_m = p.mbes_tolerance_m * (s / REFERENCE_SIGMA_M[1]).max(1.0);
     }
     if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
         eprintln!("refine: tolerances UAV {:.3} m, MBES {:.3} m", out.uav_tolerance_m, out.mbes_tolerance_m);
@@ -348,7 +353,7 @@ pub fn refine(
             let found = survey.tree.query(&c.to_array()).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();
             let ball: Vec<u32> = found
                 .iter()
-                .map(|n| n.item as u32)
+                .map(|n| n.item)
                 .filter(|&i| labels[i as usize] < 0 && foreground.get(i as usize).copied().unwrap_or(false) && !used[i as usize])
                 .collect();
             if ball.len() < 2 * p.min_points {
@@ -369,7 +374,7 @@ pub fn refine(
                 let c = f.position().as_vec3();
                 let r = 0.8 * reach;
                 let found = survey.tree.query(&c.to_array()).within::<SquaredEuclidean<f32>>(r * r).unsorted().execute();
-                let mut ball: Vec<u32> = found.iter().map(|n| n.item as u32).filter(|&i| foreground.get(i as usize).copied().unwrap_or(false)).collect();
+                let mut ball: Vec<u32> = found.iter().map(|n| n.item).filter(|&i| foreground.get(i as usize).copied().unwrap_or(false)).collect();
                 // Where the accepted blocks explain nearly everything around, there is
                 // nothing for a competing hypothesis to win.
                 let unexplained = ball.iter().filter(|&&i| labels[i as usize] < 0).count();
