@@ -342,6 +342,48 @@ fn clicking_a_block_in_the_view_selects_it_and_the_gizmo_moves_it() {
 }
 
 #[test]
+fn the_gizmo_turns_a_block_about_x() {
+    let mut h = sample_app();
+    h.command(Command::View(blockscan::app::viewport::camera::Preset::Front)).unwrap();
+    let s = &h.harness.state().session;
+    let top = s.plan.blocks.iter().max_by(|a, b| a.position[2].total_cmp(&b.position[2])).unwrap().id;
+    h.command(Command::Select(Some(top))).unwrap();
+    let before = h.app().session.plan.block(top).unwrap().clone();
+    let centre = before.position_vec();
+    // The x ring's knob: at −45° on the ring of 0.8 × the arrow length in the y–z plane.
+    let r = h.app().viewport.camera.distance as f64 * 0.12 * 0.8;
+    let a = -std::f64::consts::FRAC_PI_4;
+    let knob_at = |a: f64| centre + (glam::DVec3::Y * a.cos() + glam::DVec3::Z * a.sin()) * r;
+    let s = &h.harness.state().session;
+    let knob = h.harness.state().viewport.survey_to_screen(s, knob_at(a)).expect("knob in view");
+    h.harness.hover_at(knob);
+    h.harness.step();
+    h.harness.drag_at(knob);
+    h.harness.step();
+    // Follow the ring a quarter turn.
+    for k in 1..=6 {
+        let s = &h.harness.state().session;
+        let p = h.harness.state().viewport.survey_to_screen(s, knob_at(a + k as f64 * 0.25)).unwrap();
+        h.harness.hover_at(p);
+        h.harness.step();
+    }
+    let s = &h.harness.state().session;
+    let end = h.harness.state().viewport.survey_to_screen(s, knob_at(a + 1.5)).unwrap();
+    h.harness.drop_at(end);
+    h.settle().unwrap();
+    let after = h.app().session.plan.block(top).unwrap().clone();
+    let undo: Vec<String> = h.app().session.history.undo.iter().map(|e| e.label.clone()).collect();
+    assert_eq!(undo.len(), 1, "one edit per drag: {undo:?}");
+    assert!(undo[0].starts_with(&format!("rotate block {top}")), "{undo:?}");
+    // The change is a turn about x through the block's position.
+    let delta = after.rotation_matrix() * before.rotation_matrix().transpose();
+    let (axis, angle) = glam::DQuat::from_mat3(&delta).to_axis_angle();
+    assert!(angle.to_degrees() > 10.0, "turned {:.1}°", angle.to_degrees());
+    assert!(axis.x.abs() > 0.999, "axis {axis:?}");
+    assert_eq!(after.position, before.position);
+}
+
+#[test]
 fn a_missed_block_is_added_at_the_point_under_the_cursor_and_sessions_reopen() {
     let mut h = sample_app();
     h.command(Command::View(blockscan::app::viewport::camera::Preset::Top)).unwrap();

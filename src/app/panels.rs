@@ -599,7 +599,8 @@ fn legend_ui(app: &App, ui: &mut egui::Ui) {
 }
 
 /// The move/rotate gizmo over the selected block: an arrow per axis (drag to move along it)
-/// and a ring about z (drag to turn). One edit per drag, made when the drag ends.
+/// and a ring about each axis (drag its knob to turn). One edit per drag, made when the drag
+/// ends.
 pub fn gizmo_ui(app: &mut App, ui: &mut egui::Ui) {
     let Some(b) = app.session.selection.and_then(|id| app.session.plan.block(id)) else { return };
     let rect = ui.max_rect();
@@ -649,20 +650,21 @@ pub fn gizmo_ui(app: &mut App, ui: &mut egui::Ui) {
             }
         }
     }
-    // Ring about z: drawn as the projected circle; a knob on it turns the block.
+    // A ring about each axis, drawn as the projected circle; a knob on it turns the block.
     let ring_r = len * 0.8;
-    let pts: Vec<egui::Pos2> = (0..=48)
-        .filter_map(|i| {
-            let a = i as f32 / 48.0 * std::f32::consts::TAU;
-            v.to_screen(rect, centre + Vec3::new(a.cos(), a.sin(), 0.0) * ring_r)
-        })
-        .collect();
-    let ring_color = egui::Color32::from_rgb(120, 170, 255);
-    painter.add(egui::Shape::line(pts, egui::Stroke::new(1.5, ring_color)));
-    let knob_id = ui.scope_id().with("gizmo ring");
-    let angle: f32 = ui.data(|d| d.get_temp(knob_id)).unwrap_or(0.0);
-    let a0 = -std::f32::consts::FRAC_PI_4;
-    if let Some(knob) = v.to_screen(rect, centre + Vec3::new((a0 + angle).cos(), (a0 + angle).sin(), 0.0) * ring_r) {
+    for (k, (axis, u, w)) in [(DVec3::X, Vec3::Y, Vec3::Z), (DVec3::Y, Vec3::Z, Vec3::X), (DVec3::Z, Vec3::X, Vec3::Y)].into_iter().enumerate() {
+        let ring_color = axes[k].1.gamma_multiply(0.8);
+        let pts: Vec<egui::Pos2> = (0..=48)
+            .filter_map(|i| {
+                let a = i as f32 / 48.0 * std::f32::consts::TAU;
+                v.to_screen(rect, centre + (u * a.cos() + w * a.sin()) * ring_r)
+            })
+            .collect();
+        painter.add(egui::Shape::line(pts, egui::Stroke::new(1.5, ring_color)));
+        let knob_id = ui.scope_id().with(("gizmo ring", k));
+        let angle: f32 = ui.data(|d| d.get_temp(knob_id)).unwrap_or(0.0);
+        let a0 = -std::f32::consts::FRAC_PI_4;
+        let Some(knob) = v.to_screen(rect, centre + (u * (a0 + angle).cos() + w * (a0 + angle).sin()) * ring_r) else { continue };
         let r = ui.interact(egui::Rect::from_center_size(knob, egui::vec2(18.0, 18.0)), knob_id.with("h"), egui::Sense::drag());
         painter.circle_filled(knob, if r.hovered() || r.dragged() { 7.0 } else { 5.0 }, ring_color);
         if r.dragged()
@@ -676,16 +678,17 @@ pub fn gizmo_ui(app: &mut App, ui: &mut egui::Ui) {
             } else if d < -std::f32::consts::PI {
                 d += std::f32::consts::TAU;
             }
-            // Screen y points down: a clockwise screen turn is positive here; seen from above that is a negative yaw.
-            let looking_down = v.camera.back().z > 0.0;
-            let sign = if looking_down { -1.0 } else { 1.0 };
+            // Screen y points down: a clockwise screen turn is positive here; seen from the
+            // axis' tip that is a negative turn about the axis.
+            let facing = v.camera.back().dot(axis.as_vec3()) > 0.0;
+            let sign = if facing { -1.0 } else { 1.0 };
             ui.data_mut(|dd| dd.insert_temp(knob_id, angle + sign * d));
             painter.text(knob + egui::vec2(10.0, -10.0), egui::Align2::LEFT_BOTTOM, format!("{:+.1}°", angle.to_degrees()), egui::FontId::monospace(12.0), ring_color);
         }
         if r.drag_stopped() {
             ui.data_mut(|dd| dd.remove::<f32>(knob_id));
             if angle.abs() > 1e-3 {
-                command = Some(Command::Rotate(id, DVec3::Z, angle.to_degrees() as f64));
+                command = Some(Command::Rotate(id, axis, angle.to_degrees() as f64));
             }
         }
     }
