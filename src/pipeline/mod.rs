@@ -252,9 +252,28 @@ pub fn detect(
         }
     }
     let ids: std::collections::HashSet<i32> = fitted.iter().map(|f| f.id).collect();
-    for f in &fitted {
+    // With refinement the figures are the final pose's against the whole survey (the
+    // segment's or ball's fit scores describe the points it was fitted on).
+    let figures: Vec<Option<(f64, f64, usize)>> = {
+        use rayon::prelude::*;
+        fitted
+            .par_iter()
+            .map(|f| match (&options.refine, &survey) {
+                (Some(p), Some(s)) => {
+                    let w = f.fit.winner();
+                    snap::figures(s, candidates[f.model], w.rotation, w.position, p)
+                }
+                _ => None,
+            })
+            .collect()
+    };
+    for (f, fig) in fitted.iter().zip(figures) {
         let mut b = block_of(f.id, &f.fit, scene.origin);
         b.points = counts.get(&f.id).copied().unwrap_or(0);
+        if let Some((fitness, rmse, _)) = fig {
+            b.fitness = fitness;
+            b.rmse = rmse;
+        }
         plan.blocks.push(b);
     }
     plan.blocks.sort_by_key(|b| b.id);

@@ -40,21 +40,22 @@ pub fn snap(survey: &Survey, model: &PoseModel, rotation: DMat3, position: DVec3
     let params = IcpParams { iterations: 40, trim_start: SNAP_REACH_M, trim_end: tol, huber: 0.5 * tol, coarse_points: pts.len() };
     let r = icp_refine(&model.surface, &pts, rotation, position, &params);
     let rotation = model.symmetry.canonical(r.rotation);
-    let (explained, _) = survey.explained_and_inside(model, rotation, r.translation, &p);
-    let wide = RefineParams { uav_tolerance_m: 3.0 * p.uav_tolerance_m, mbes_tolerance_m: 3.0 * p.mbes_tolerance_m, ..p };
-    let (around, _) = survey.explained_and_inside(model, rotation, r.translation, &wide);
+    let (fitness, rmse, points) = figures(survey, model, rotation, r.translation, &p)?;
+    Some(Snapped { type_name: model.type_name.clone(), rotation, position: r.translation, fitness, rmse, points })
+}
+
+/// A posed block's figures against the survey: (fitness = share of the points within 3
+/// tolerances of the surface that lie within the tolerance, RMS distance of those (m),
+/// their count); `None` when no point is within the tolerance.
+pub fn figures(survey: &Survey, model: &PoseModel, rotation: DMat3, position: DVec3, p: &RefineParams) -> Option<(f64, f64, usize)> {
+    let (explained, _) = survey.explained_and_inside(model, rotation, position, p);
+    let wide = RefineParams { uav_tolerance_m: 3.0 * p.uav_tolerance_m, mbes_tolerance_m: 3.0 * p.mbes_tolerance_m, ..*p };
+    let (around, _) = survey.explained_and_inside(model, rotation, position, &wide);
     if explained.is_empty() {
         return None;
     }
     let rmse = (explained.iter().map(|(_, d)| (*d as f64).powi(2)).sum::<f64>() / explained.len() as f64).sqrt();
-    Some(Snapped {
-        type_name: model.type_name.clone(),
-        rotation,
-        position: r.translation,
-        fitness: explained.len() as f64 / around.len().max(1) as f64,
-        rmse,
-        points: explained.len(),
-    })
+    Some((explained.len() as f64 / around.len().max(1) as f64, rmse, explained.len()))
 }
 
 /// A full fit (PPF + ICP over `candidates`) on the points within half the largest
