@@ -202,21 +202,16 @@ fn polish(survey: &Survey, model: &PoseModel, f: &mut Fitted, p: &RefineParams) 
 /// accepted blocks and the label (block id) per point.
 fn assign(survey: &Survey, models: &[&PoseModel], blocks: Vec<Fitted>, polished: &mut std::collections::HashSet<i32>, p: &RefineParams) -> (Vec<Fitted>, Vec<i32>) {
     let mut blocks = blocks;
-    let t0 = std::time::Instant::now();
     blocks.par_iter_mut().filter(|f| !polished.contains(&f.id)).for_each(|f| {
         if let Some(m) = models.get(f.model) {
             polish(survey, m, f, p);
         }
     });
     polished.extend(blocks.iter().map(|f| f.id));
-    let t1 = std::time::Instant::now();
     let (explained, inside): (Vec<Vec<(u32, f32)>>, Vec<usize>) = blocks
         .par_iter()
         .map(|f| models.get(f.model).map(|m| survey.explained_and_inside(m, f.rotation(), f.position(), p)).unwrap_or_default())
         .unzip();
-    if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
-        eprintln!("refine timing: polish {:.2} s, explain {:.2} s ({} blocks)", (t1 - t0).as_secs_f64(), t1.elapsed().as_secs_f64(), blocks.len());
-    }
     let mut order: Vec<usize> = (0..blocks.len()).collect();
     let weight = |k: usize| blocks[k].fit.winner().scores.fitness * explained[k].len() as f64;
     order.sort_by(|&a, &b| weight(b).total_cmp(&weight(a)).then(blocks[a].id.cmp(&blocks[b].id)));
@@ -384,12 +379,8 @@ pub fn refine(
                 }
             }
         }
-        let tf = std::time::Instant::now();
         let extra: Vec<Fitted> = balls.par_iter().enumerate().filter_map(|(k, pts)| refit(pts, next_id + k as i32)).collect();
         next_id += balls.len() as i32;
-        if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
-            eprintln!("refine timing: {} balls fitted in {:.2} s → {} blocks", balls.len(), tf.elapsed().as_secs_f64(), extra.len());
-        }
         if extra.is_empty() {
             break;
         }
