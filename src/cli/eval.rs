@@ -175,6 +175,12 @@ fn print_table(r: &Report, had_labels: bool) {
     for (name, d) in [("correct (ADD-S < 0.1 H)", &p.correct), ("strictly correct (< 0.05 H, < 5°)", &p.strictly_correct)] {
         println!("  {name:<34} precision {:>8}  recall {:>8}", pct(d.precision), pct(d.recall));
     }
+    if let (Some(n), Some(c), Some(sc)) = (p.visible_truth_blocks, &p.correct_visible, &p.strictly_correct_visible) {
+        println!("  over the {n} truth blocks with ≥ {} points:", eval::MIN_TRUTH_POINTS);
+        for (name, d) in [("correct", c), ("strictly correct", sc)] {
+            println!("  {name:<34} precision {:>8}  recall {:>8}", pct(d.precision), pct(d.recall));
+        }
+    }
     if !p.missed.is_empty() {
         println!("  missed truth blocks: {}", ids(&p.missed));
     }

@@ -22,9 +22,11 @@
 //!   [`STRICT_TRANSLATION_FRACTION`] × H and rotation error < [`STRICT_ROTATION_DEG`].
 //!
 //! Detection precision = correct pairs / predicted blocks, recall = correct pairs / truth
-//! blocks (likewise for strictly correct). Type accuracy = pairs with P = T / pairs.
+//! blocks (likewise for strictly correct). Beside them, the same over the visible truth
+//! blocks (at least [`MIN_TRUTH_POINTS`] points, as segmentation counts): a block nothing
+//! or next to nothing was measured of cannot be detected from the survey. Type accuracy = pairs with P = T / pairs.
 
-use super::segmentation::{SegmentationReport, ratio};
+use super::segmentation::{MIN_TRUTH_POINTS, SegmentationReport, ratio};
 use super::{EvalError, PlanRole, block_types};
 use crate::catalog::{BlockType, Catalog};
 use crate::plan::{Block, Plan};
@@ -133,6 +135,18 @@ pub struct PoseReport {
     pub correct: Detection,
     /// Detections with translation < 0.05 × height and rotation < 5°.
     pub strictly_correct: Detection,
+    /// Truth blocks with at least [`MIN_TRUTH_POINTS`] visible points (the truth plan's
+    /// `points`); `None` when the truth plan records no points.
+    pub visible_truth_blocks: Option<usize>,
+    /// [`Self::correct`] over the visible truth blocks, as segmentation counts them: a
+    /// predicted block paired with a block of fewer points leaves the precision
+    /// denominator, and the recall denominator is the visible blocks.
+    pub correct_visible: Option<Detection>,
+    /// [`Self::strictly_correct`] likewise.
+    pub strictly_correct_visible: Option<Detection>,
+    /// Predicted blocks paired with a truth block of fewer points (left out of the
+    /// visible precision); `None` when the truth plan records no points.
+    pub predicted_on_small: Option<usize>,
     /// Share of matched pairs whose type is right; `None` without pairs.
     pub type_accuracy: Option<f64>,
     /// Translation errors of the pairs (mm).
@@ -196,6 +210,16 @@ pub fn evaluate_pose(
         precision: ratio(n, plan.blocks.len()),
         recall: ratio(n, truth.blocks.len()),
     };
+    // Over the visible blocks (only when the truth plan says how many points each has).
+    let records_points = truth.blocks.iter().any(|b| b.points > 0);
+    let visible = |id: u32| truth.blocks.iter().find(|b| b.id == id).is_some_and(|b| b.points >= MIN_TRUTH_POINTS as u64);
+    let visible_truth_blocks = records_points.then(|| truth.blocks.iter().filter(|b| b.points >= MIN_TRUTH_POINTS as u64).count());
+    let on_small = out.iter().filter(|p| !visible(p.truth_id)).count();
+    let detection_visible = |n: usize| {
+        visible_truth_blocks.map(|nv| Detection { true_positives: n, precision: ratio(n, plan.blocks.len().saturating_sub(on_small)), recall: ratio(n, nv) })
+    };
+    let correct_visible = detection_visible(out.iter().filter(|p| p.correct && visible(p.truth_id)).count());
+    let strictly_correct_visible = detection_visible(out.iter().filter(|p| p.strictly_correct && visible(p.truth_id)).count());
     let column = |f: fn(&PairErrors) -> f64| ErrorStats::of(&out.iter().map(f).collect::<Vec<_>>());
     Ok(PoseReport {
         matching,
@@ -204,6 +228,10 @@ pub fn evaluate_pose(
         matched: out.len(),
         correct: detection(out.iter().filter(|p| p.correct).count()),
         strictly_correct: detection(out.iter().filter(|p| p.strictly_correct).count()),
+        visible_truth_blocks,
+        correct_visible,
+        strictly_correct_visible,
+        predicted_on_small: records_points.then_some(on_small),
         type_accuracy: ratio(out.iter().filter(|p| p.type_correct).count(), out.len()),
         translation_mm: column(|p| p.translation_m * 1e3),
         rotation_deg: column(|p| p.rotation_deg),
@@ -378,5 +406,34 @@ mod tests {
         assert_eq!(pairs, vec![(1, 11), (2, 10)]);
         assert_eq!(r.unmatched_predicted, vec![12]);
         assert!((r.pairs[0].translation_m - 0.45 * h).abs() < 1e-9);
+    }
+
+    #[test]
+    fn visible_figures_leave_out_blocks_of_few_points() {
+        let catalog = one_type_catalog();
+        let h = catalog.blocks[0].height;
+        let at = |id, x: f64, points| {
+            let mut b = Block::new(id, "T", DVec3::new(x, 0.0, 0.0), DMat3::IDENTITY);
+            b.points = points;
+            b
+        };
+        let mut truth = Plan::new(DVec3::ZERO, "");
+        // Seen well, seen by 10 points, not seen at all.
+        truth.blocks = vec![at(1, 0.0, 800), at(2, 3.0 * h, 10), at(3, 6.0 * h, 0)];
+        let mut plan = Plan::new(DVec3::ZERO, "");
+        plan.blocks = vec![at(10, 0.0, 700), at(11, 3.0 * h, 10), at(12, 9.0 * h, 300)];
+        let r = evaluate_pose(&truth, &plan, &catalog, None).unwrap();
+        // All blocks: 2 of 3 predicted right, 2 of 3 truth found.
+        assert_eq!((r.correct.precision, r.correct.recall), (Some(2.0 / 3.0), Some(2.0 / 3.0)));
+        // Visible: block 11 (on the 10-point block) leaves precision; recall is 1 of 1.
+        assert_eq!((r.visible_truth_blocks, r.predicted_on_small), (Some(1), Some(1)));
+        let v = r.correct_visible.unwrap();
+        assert_eq!((v.true_positives, v.precision, v.recall), (1, Some(0.5), Some(1.0)));
+        // A truth plan without point counts has no visible figures.
+        for b in &mut truth.blocks {
+            b.points = 0;
+        }
+        let r = evaluate_pose(&truth, &plan, &catalog, None).unwrap();
+        assert_eq!((r.visible_truth_blocks, r.correct_visible), (None, None));
     }
 }

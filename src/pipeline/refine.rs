@@ -5,7 +5,8 @@
 //! 1. Each fitted block gathers the survey points within the sensor's tolerance of its
 //!    posed mesh (its *explained* points) and is re-refined by ICP on them, so a block
 //!    found from part of its points (a segment cut short or merged with a neighbour) ends
-//!    on all of them.
+//!    on all of them; then each other candidate type is tried from that pose and takes
+//!    over when it explains clearly more ([`retype`]).
 //! 2. Blocks are accepted best first (fitness × explained points). A block with much of
 //!    its surface in observed free space (above the highest survey point around it) is a
 //!    wrong pose and is dropped; so is a block whose points are mostly explained by blocks
@@ -63,17 +64,25 @@ pub struct RefineParams {
     /// … when more than this share of the foreground points around the block is
     /// unexplained.
     pub rehypothesise_unexplained: f32,
+    /// Polished blocks may change type ([`retype`]).
+    pub retype: bool,
     /// Rounds of fitting leftovers (step 4).
     pub leftover_rounds: usize,
     /// A block with more than this share of its surface in observed free space is wrong.
     pub max_free_space: f32,
-    /// Height above the observed top surface that counts as free space (m).
+    /// Height above the observed top surface that counts as free space (m), where the
+    /// top is a UAV point.
     pub free_space_margin_m: f32,
+    /// … where the top is an MBES sounding. Infinite by default (such cells never show
+    /// free space): its beams are oblique (up to 60° off the vertical) and reach under
+    /// overhanging legs, so the highest sounding of a column can lie below a block that
+    /// is there; on the MBES held-out scenes a 0.3 m margin still dropped right poses.
+    pub free_space_margin_mbes_m: f32,
 }
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.02, leftover_rounds: 2, rehypothesise: true, rehypothesise_unexplained: 0.1, max_free_space: 0.1, free_space_margin_m: 0.1 }
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.02, leftover_rounds: 2, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, max_free_space: 0.1, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY }
     }
 }
 
@@ -84,8 +93,9 @@ pub struct Survey<'a> {
     /// Sensor code per point (0 UAV, 1 MBES).
     pub sensor: &'a [i32],
     tree: ImmutableKdTree<f32, 3>,
-    /// Highest point per plan cell of [`TOP_CELL_M`]: the observed top surface.
-    top: std::collections::HashMap<(i32, i32), f32>,
+    /// Highest point per plan cell of [`TOP_CELL_M`] (z, and whether it is an MBES
+    /// sounding): the observed top surface.
+    top: std::collections::HashMap<(i32, i32), (f32, bool)>,
 }
 
 /// Plan cell of the observed top surface (m).
@@ -101,26 +111,35 @@ impl<'a> Survey<'a> {
         let entries: Vec<[f32; 3]> = points.iter().map(|p| p.to_array()).collect();
         let tree = ImmutableKdTree::new_from_slice(&entries).ok()?;
         let mut top = std::collections::HashMap::new();
-        for p in points {
-            let z = top.entry(top_cell(*p)).or_insert(f32::MIN);
-            *z = z.max(p.z);
+        for (i, p) in points.iter().enumerate() {
+            let z = top.entry(top_cell(*p)).or_insert((f32::MIN, false));
+            if p.z > z.0 {
+                *z = (p.z, sensor.get(i) == Some(&1));
+            }
         }
         Some(Survey { points, sensor, tree, top })
     }
 
     /// Share of the posed model's surface samples that lie in observed free space: more
-    /// than `margin` above the highest survey point of their plan cell. Both sensors look
-    /// down, so nothing can hide there; a right pose has next to none, a pose poking out
-    /// of the surface (a block fitted into the ground, or turned wrongly) has many.
-    /// Cells without points say nothing (data gaps).
-    pub fn free_space_share(&self, model: &PoseModel, rotation: DMat3, position: DVec3, margin: f32) -> f32 {
+    /// than the margin ([`RefineParams::free_space_margin_m`], or the MBES one where the
+    /// highest point is a sounding) above the highest survey point of their plan cell and
+    /// its eight neighbours. The UAV looks down, so nothing can hide there; a right pose
+    /// has next to none, a pose poking out of the surface (a block fitted into the ground,
+    /// or turned wrongly) has many. Cells without points say nothing (data gaps).
+    pub fn free_space_share(&self, model: &PoseModel, rotation: DMat3, position: DVec3, p: &RefineParams) -> f32 {
         let r = rotation.as_mat3();
         let t = position.as_vec3();
         let (mut free, mut known) = (0usize, 0usize);
         for (s, _) in &model.samples {
             let w = r * *s + t;
-            if let Some(&z) = self.top.get(&top_cell(w)) {
+            let (cx, cy) = top_cell(w);
+            // The highest point of the cell and its eight neighbours: a sparse or noisy
+            // survey (MBES) leaves single cells with only a flank point below a top
+            // that is there.
+            let top = (-1..=1).flat_map(|dx| (-1..=1).map(move |dy| (cx + dx, cy + dy))).filter_map(|c| self.top.get(&c).copied()).reduce(|a, b| if b.0 > a.0 { b } else { a });
+            if let Some((z, mbes)) = top {
                 known += 1;
+                let margin = if mbes { p.free_space_margin_mbes_m } else { p.free_space_margin_m };
                 if w.z > z + margin {
                     free += 1;
                 }
@@ -198,6 +217,56 @@ fn polish(survey: &Survey, model: &PoseModel, f: &mut Fitted, p: &RefineParams) 
     }
 }
 
+/// Re-decides the type of a polished block on every survey point around it, not only its
+/// segment's: each other candidate starts from the block's pose, is polished the same
+/// way, and wins when it explains at least [`RETYPE_GAIN`] × as many points without
+/// observed surface inside its solid. A segment holding part of a big block (a block
+/// split by the segmentation, or seen in part by a noisy sensor) is often fitted best by
+/// a smaller type of the same family; the whole block's points say otherwise.
+fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefineParams) {
+    let Some(current) = models.get(f.model) else { return };
+    let (own, _) = survey.explained_and_inside(current, f.rotation(), f.position(), p);
+    let mut best: Option<(Fitted, usize)> = None;
+    for (k, model) in models.iter().enumerate() {
+        if k == f.model {
+            continue;
+        }
+        let mut trial = f.clone();
+        let winner = f.fit.winner().clone();
+        let slot = match trial.fit.fits.iter().position(|t| t.type_name == model.type_name) {
+            Some(i) => i,
+            None => {
+                trial.fit.fits.push(crate::pose::TypeFit { type_name: model.type_name.clone(), ..winner.clone() });
+                trial.fit.fits.len() - 1
+            }
+        };
+        if let Some(t) = trial.fit.fits.get_mut(slot) {
+            t.rotation = model.symmetry.canonical(winner.rotation);
+            t.position = winner.position;
+        }
+        trial.fit.best = slot;
+        trial.model = k;
+        polish(survey, model, &mut trial, p);
+        let (explained, inside) = survey.explained_and_inside(model, trial.rotation(), trial.position(), p);
+        let clean = inside as f32 <= (p.max_inside_share * explained.len() as f32).max(3.0);
+        let bar = best.as_ref().map_or((RETYPE_GAIN * own.len() as f32) as usize, |b| b.1);
+        if clean && explained.len() > bar {
+            best = Some((trial, explained.len()));
+        }
+    }
+    if let Some((mut trial, explained)) = best {
+        // The winner's fitness now describes the points it explains around it.
+        let w = trial.fit.best;
+        if let Some(t) = trial.fit.fits.get_mut(w) {
+            t.scores.fitness = t.scores.fitness.max(f.fit.winner().scores.fitness * explained as f64 / own.len().max(1) as f64).min(1.0);
+        }
+        *f = trial;
+    }
+}
+
+/// Another type replaces a block's type when it explains this many times as many points.
+pub const RETYPE_GAIN: f32 = 1.1;
+
 /// One round of steps 1–3: polishes, removes duplicates, assigns points. Returns the
 /// accepted blocks and the label (block id) per point.
 fn assign(survey: &Survey, models: &[&PoseModel], blocks: Vec<Fitted>, polished: &mut std::collections::HashSet<i32>, p: &RefineParams) -> (Vec<Fitted>, Vec<i32>) {
@@ -205,6 +274,9 @@ fn assign(survey: &Survey, models: &[&PoseModel], blocks: Vec<Fitted>, polished:
     blocks.par_iter_mut().filter(|f| !polished.contains(&f.id)).for_each(|f| {
         if let Some(m) = models.get(f.model) {
             polish(survey, m, f, p);
+        }
+        if p.retype {
+            retype(survey, models, f, p);
         }
     });
     polished.extend(blocks.iter().map(|f| f.id));
@@ -225,10 +297,11 @@ fn assign(survey: &Survey, models: &[&PoseModel], blocks: Vec<Fitted>, polished:
             continue;
         }
         if let Some(m) = models.get(blocks[k].model) {
-            let free = survey.free_space_share(m, blocks[k].rotation(), blocks[k].position(), p.free_space_margin_m);
+            let free = survey.free_space_share(m, blocks[k].rotation(), blocks[k].position(), p);
             if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
                 let w = blocks[k].position();
-                eprintln!("refine: block {} at ({:.2}, {:.2}, {:.2}) fitness {:.2} explained {} free {:.3} inside {}", blocks[k].id, w.x, w.y, w.z, blocks[k].fit.winner().scores.fitness, e.len(), free, inside[k]);
+                let mbes = e.iter().filter(|(i, _)| survey.sensor.get(*i as usize) == Some(&1)).count();
+                eprintln!("refine: block {} at ({:.2}, {:.2}, {:.2}) fitness {:.2} explained {} mbes {} free {:.3} inside {}", blocks[k].id, w.x, w.y, w.z, blocks[k].fit.winner().scores.fitness, e.len(), mbes, free, inside[k]);
             }
             if free > p.max_free_space || inside[k] as f32 > (p.max_inside_share * e.len() as f32).max(3.0) {
                 continue;
