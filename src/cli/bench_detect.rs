@@ -37,6 +37,55 @@ pub struct DetectBench {
     /// PPF model cache folder (default: the user cache).
     #[arg(long)]
     pub cache: Option<PathBuf>,
+    /// Keep only this many points, a strip across the breakwater at the low-x end (at the
+    /// survey's own density): a region of an exact size.
+    #[arg(long)]
+    pub region: Option<usize>,
+}
+
+/// The values where `keep` is set.
+fn kept<T>(values: Vec<T>, keep: &[bool]) -> Vec<T> {
+    values.into_iter().zip(keep).filter(|(_, k)| **k).map(|(v, _)| v).collect()
+}
+
+/// The `n` points of lowest x (every cloud, fields kept), the rest dropped.
+fn region(scene: Scene, n: usize) -> Scene {
+    let mut xs: Vec<f32> = scene.clouds.iter().flat_map(|c| c.points.iter().map(|p| p.x)).collect();
+    if n == 0 || n >= xs.len() {
+        return scene;
+    }
+    xs.sort_by(f32::total_cmp);
+    // Ties at the cut are broken by reading order, so exactly n points stay.
+    let cut = xs[n - 1];
+    let mut below = xs.iter().filter(|&&x| x < cut).count();
+    let mut out = scene.clone();
+    for c in &mut out.clouds {
+        let keep: Vec<bool> = c
+            .points
+            .iter()
+            .map(|p| {
+                if p.x < cut {
+                    true
+                } else if p.x == cut && below < n {
+                    below += 1;
+                    true
+                } else {
+                    false
+                }
+            })
+            .collect();
+        c.points = kept(std::mem::take(&mut c.points), &keep);
+        c.normals = c.normals.take().map(|v| kept(v, &keep));
+        c.colors = c.colors.take().map(|v| kept(v, &keep));
+        for f in &mut c.fields {
+            f.values = match std::mem::replace(&mut f.values, FieldValues::Int(Vec::new())) {
+                FieldValues::Int(v) => FieldValues::Int(kept(v, &keep)),
+                FieldValues::Float(v) => FieldValues::Float(kept(v, &keep)),
+                FieldValues::Double(v) => FieldValues::Double(kept(v, &keep)),
+            };
+        }
+    }
+    out
 }
 
 /// The survey laid out `copies` times along x, a gap of 1 m between copies.
@@ -81,6 +130,10 @@ pub fn run(args: DetectBench) -> Result<()> {
     let inputs: Vec<Input> = args.files.iter().map(|p| Input { path: p.clone(), sensor: None }).collect();
     let (scene, _) = Scene::read(&inputs)?;
     let scene = enlarged(scene, args.copies);
+    let scene = match args.region {
+        Some(n) => region(scene, n),
+        None => scene,
+    };
     let points: Vec<Vec3> = scene.clouds.iter().flat_map(|c| c.points.iter().copied()).collect();
     if points.is_empty() {
         bail!("no points");

@@ -21,7 +21,7 @@ pub struct SegmentArgs {
     #[arg(long, default_value = "assets/models/segment")]
     pub model: PathBuf,
     /// Labelled cloud to write: the input points with `instance` (−1 none) and, when the
-    /// input had truth labels, `truth_instance`.
+    /// input had truth labels, `truth_instance`; `block` is the network's block (1) / ground (0) call.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Name of the truth field in the input.
@@ -78,10 +78,28 @@ pub fn run(args: SegmentArgs) -> Result<()> {
             r.predicted_instances
         );
     }
+    if has_truth {
+        // The block/ground call per sensor: how much of each the network gets right.
+        for (code, name) in [(0, "UAV"), (1, "MBES")] {
+            let mut n = [[0usize; 2]; 2]; // [truth is block][called block]
+            for i in 0..points.len() {
+                if sensor.get(i) == Some(&code) {
+                    let t = truth.get(i).is_some_and(|&t| t >= 0);
+                    let c = seg.foreground.get(i).copied().unwrap_or(false);
+                    n[t as usize][c as usize] += 1;
+                }
+            }
+            let share = |a: usize, b: usize| if a + b == 0 { "–".to_string() } else { format!("{:.1} %", 100.0 * b as f64 / (a + b) as f64) };
+            if n[0][0] + n[0][1] + n[1][0] + n[1][1] > 0 {
+                println!("{name} points: block points called block {}, ground points called block {}", share(n[1][0], n[1][1]), share(n[0][0], n[0][1]));
+            }
+        }
+    }
     if let Some(out) = &args.out {
         let mut cloud = Cloud::new(Sensor::Other);
         cloud.points = points;
         cloud.fields.push(Field { name: "instance".into(), values: FieldValues::Int(seg.labels) });
+        cloud.fields.push(Field { name: "block".into(), values: FieldValues::Int(seg.foreground.iter().map(|&f| f as i32).collect()) });
         cloud.fields.push(Field { name: "sensor".into(), values: FieldValues::Int(sensor) });
         if has_truth {
             cloud.fields.push(Field { name: "truth_instance".into(), values: FieldValues::Int(truth) });

@@ -66,6 +66,10 @@ pub struct RefineParams {
     pub rehypothesise_unexplained: f32,
     /// Polished blocks may change type ([`retype`]).
     pub retype: bool,
+    /// How unexplained points are grouped into the pieces that seed step 4's balls.
+    pub leftover_seeds: LeftoverSeeds,
+    /// Points closer than this are linked into one component (m).
+    pub component_link_m: f32,
     /// Rounds of fitting leftovers (step 4).
     pub leftover_rounds: usize,
     /// A block with more than this share of its surface in observed free space is wrong.
@@ -82,8 +86,18 @@ pub struct RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.02, leftover_rounds: 2, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, max_free_space: 0.1, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY }
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.02, leftover_rounds: 2, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, max_free_space: 0.1, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY }
     }
+}
+
+/// How step 4 groups unexplained foreground points before cutting them by plan cell.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LeftoverSeeds {
+    /// By the segment they were in.
+    SegmentCells,
+    /// By connected components of the unexplained points themselves (the visible part of
+    /// a missed block is bounded by the blocks already explaining their points).
+    Components,
 }
 
 /// The survey with a spatial index, shared by the refinement steps.
@@ -152,6 +166,46 @@ impl<'a> Survey<'a> {
         if self.sensor.get(i) == Some(&1) { p.mbes_tolerance_m } else { p.uav_tolerance_m }
     }
 
+    /// Connected components of the points where `mask` is set, linked within `link` (m):
+    /// a component id per point (−1 outside the mask), numbered in point order.
+    pub fn components(&self, mask: &[bool], link: f32) -> Vec<i32> {
+        let n = self.points.len();
+        let mut parent: Vec<u32> = (0..n as u32).collect();
+        fn root(parent: &mut [u32], mut i: u32) -> u32 {
+            while parent[i as usize] != i {
+                parent[i as usize] = parent[parent[i as usize] as usize];
+                i = parent[i as usize];
+            }
+            i
+        }
+        for i in 0..n {
+            if !mask.get(i).copied().unwrap_or(false) {
+                continue;
+            }
+            let found = self.tree.query(&self.points[i].to_array()).within::<SquaredEuclidean<f32>>(link * link).unsorted().execute();
+            for nb in found {
+                let j = nb.item as usize;
+                if j != i && mask.get(j).copied().unwrap_or(false) {
+                    let (a, b) = (root(&mut parent, i as u32), root(&mut parent, j as u32));
+                    if a != b {
+                        parent[a.max(b) as usize] = a.min(b);
+                    }
+                }
+            }
+        }
+        let mut ids = std::collections::HashMap::new();
+        (0..n)
+            .map(|i| {
+                if !mask.get(i).copied().unwrap_or(false) {
+                    return -1;
+                }
+                let r = root(&mut parent, i as u32);
+                let next = ids.len() as i32;
+                *ids.entry(r).or_insert(next)
+            })
+            .collect()
+    }
+
     /// Indices of the points within `radius` of `centre`, ascending.
     pub fn within(&self, centre: Vec3, radius: f32) -> Vec<u32> {
         let found = self.tree.query(&centre.to_array()).within::<SquaredEuclidean<f32>>(radius * radius).unsorted().execute();
@@ -192,20 +246,30 @@ impl<'a> Survey<'a> {
 }
 
 /// Most points used to polish a block.
-pub const POLISH_POINTS: usize = 1000;
+pub const POLISH_POINTS: usize = 800;
 
-/// Re-refines a block by ICP on the points near its posed surface (within `window`).
-fn polish(survey: &Survey, model: &PoseModel, f: &mut Fitted, p: &RefineParams) {
+/// ICP effort of a polish: most points used, iterations.
+#[derive(Clone, Copy, Debug)]
+struct Effort(usize, usize);
+
+/// Polish of a block that stays.
+const POLISH: Effort = Effort(POLISH_POINTS, 12);
+/// Polish of a trial type in [`retype`] (enough to compare; the winner is polished again).
+const TRIAL: Effort = Effort(300, 8);
+
+/// Re-refines a block by ICP on the points near its posed surface (within twice the
+/// tolerance).
+fn polish(survey: &Survey, model: &PoseModel, f: &mut Fitted, p: &RefineParams, effort: Effort) {
     let window = RefineParams { uav_tolerance_m: 2.0 * p.uav_tolerance_m, mbes_tolerance_m: 2.0 * p.mbes_tolerance_m, ..*p };
     let near = survey.explained(model, f.rotation(), f.position(), &window);
     if near.len() < p.min_points {
         return;
     }
     // A deterministic subset is enough for a pose that is already close.
-    let stride = near.len().div_ceil(POLISH_POINTS).max(1);
+    let stride = near.len().div_ceil(effort.0).max(1);
     let pts: Vec<Vec3> = near.iter().step_by(stride).map(|&(i, _)| survey.points[i as usize]).collect();
     let tol = p.uav_tolerance_m;
-    let params = IcpParams { iterations: 15, trim_start: 2.0 * p.mbes_tolerance_m, trim_end: tol, huber: 0.5 * tol, coarse_points: pts.len() };
+    let params = IcpParams { iterations: effort.1, trim_start: 2.0 * p.mbes_tolerance_m, trim_end: tol, huber: 0.5 * tol, coarse_points: pts.len() };
     let r = icp_refine(&model.surface, &pts, f.rotation(), f.position(), &params);
     // Keep the refined pose only when it stays close (ICP on a window cannot jump blocks).
     if r.translation.distance(f.position()) < 0.1 * model.diameter as f64 && r.inliers * 2 >= pts.len() {
@@ -217,8 +281,8 @@ fn polish(survey: &Survey, model: &PoseModel, f: &mut Fitted, p: &RefineParams) 
     }
 }
 
-/// Re-decides the type of a polished block on every survey point around it, not only its
-/// segment's: each other candidate starts from the block's pose, is polished the same
+/// Re-decides the type of a polished block seen mostly by MBES on every survey point
+/// around it, not only its segment's: each other candidate starts from the block's pose, is polished the same
 /// way, and wins when it explains at least [`RETYPE_GAIN`] × as many points without
 /// observed surface inside its solid. A segment holding part of a big block (a block
 /// split by the segmentation, or seen in part by a noisy sensor) is often fitted best by
@@ -226,9 +290,23 @@ fn polish(survey: &Survey, model: &PoseModel, f: &mut Fitted, p: &RefineParams) 
 fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefineParams) {
     let Some(current) = models.get(f.model) else { return };
     let (own, _) = survey.explained_and_inside(current, f.rotation(), f.position(), p);
+    // Only blocks seen mostly by MBES: UAV blocks' types were right on the held-out scenes
+    // (type accuracy 99–100 %), and each trial costs a polish.
+    let mbes = own.iter().filter(|(i, _)| survey.sensor.get(*i as usize) == Some(&1)).count();
+    if mbes * 2 <= own.len() {
+        return;
+    }
     let mut best: Option<(Fitted, usize)> = None;
     for (k, model) in models.iter().enumerate() {
         if k == f.model {
+            continue;
+        }
+        // It can only win with more points than lie within its reach: skip it cheaply
+        // when there are not that many (most blocks, whose neighbours are explained).
+        let reach = 0.6 * model.diameter + p.mbes_tolerance_m.max(p.uav_tolerance_m);
+        let within = survey.tree.query(&f.position().as_vec3().to_array()).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();
+        let bar = best.as_ref().map_or(RETYPE_GAIN * own.len() as f32, |b| b.1 as f32);
+        if within.len() as f32 <= bar {
             continue;
         }
         let mut trial = f.clone();
@@ -246,7 +324,7 @@ fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefinePara
         }
         trial.fit.best = slot;
         trial.model = k;
-        polish(survey, model, &mut trial, p);
+        polish(survey, model, &mut trial, p, TRIAL);
         let (explained, inside) = survey.explained_and_inside(model, trial.rotation(), trial.position(), p);
         let clean = inside as f32 <= (p.max_inside_share * explained.len() as f32).max(3.0);
         let bar = best.as_ref().map_or((RETYPE_GAIN * own.len() as f32) as usize, |b| b.1);
@@ -255,6 +333,9 @@ fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefinePara
         }
     }
     if let Some((mut trial, explained)) = best {
+        if let Some(m) = models.get(trial.model) {
+            polish(survey, m, &mut trial, p, POLISH);
+        }
         // The winner's fitness now describes the points it explains around it.
         let w = trial.fit.best;
         if let Some(t) = trial.fit.fits.get_mut(w) {
@@ -273,7 +354,7 @@ fn assign(survey: &Survey, models: &[&PoseModel], blocks: Vec<Fitted>, polished:
     let mut blocks = blocks;
     blocks.par_iter_mut().filter(|f| !polished.contains(&f.id)).for_each(|f| {
         if let Some(m) = models.get(f.model) {
-            polish(survey, m, f, p);
+            polish(survey, m, f, p, POLISH);
         }
         if p.retype {
             retype(survey, models, f, p);
@@ -401,12 +482,17 @@ pub fn refine(
         // seeds a ball of unexplained points (fragments of one block in several segments
         // come together) that is fitted once.
         let mut pieces: std::collections::BTreeMap<(i32, i32, i32), Vec<u32>> = std::collections::BTreeMap::new();
-        for (i, (&s, &l)) in segments.iter().zip(&labels).enumerate() {
-            if l >= 0 || !foreground.get(i).copied().unwrap_or(false) {
+        let unexplained: Vec<bool> = labels.iter().enumerate().map(|(i, &l)| l < 0 && foreground.get(i).copied().unwrap_or(false)).collect();
+        let group: Vec<i32> = match p.leftover_seeds {
+            LeftoverSeeds::SegmentCells => segments.iter().map(|&s| s.max(-1)).collect(),
+            LeftoverSeeds::Components => survey.components(&unexplained, p.component_link_m),
+        };
+        for (i, &g) in group.iter().enumerate() {
+            if !unexplained[i] {
                 continue;
             }
             let q = survey.points[i];
-            let key = (s.max(-1), (q.x / reach.max(0.1)).floor() as i32, (q.y / reach.max(0.1)).floor() as i32);
+            let key = (g, (q.x / reach.max(0.1)).floor() as i32, (q.y / reach.max(0.1)).floor() as i32);
             pieces.entry(key).or_default().push(i as u32);
         }
         let mut pieces: Vec<Vec<u32>> = pieces.into_values().filter(|v| v.len() >= p.min_points / 2).collect();
@@ -452,7 +538,14 @@ pub fn refine(
                 }
             }
         }
-        let extra: Vec<Fitted> = balls.par_iter().enumerate().filter_map(|(k, pts)| refit(pts, next_id + k as i32)).collect();
+        let extra: Vec<Fitted> = balls.par_iter().enumerate().filter_map(|(k, pts)| {
+            let r = refit(pts, next_id + k as i32);
+            if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
+                let c = pts.iter().fold(Vec3::ZERO, |a, &i| a + survey.points[i as usize]) / pts.len().max(1) as f32;
+                eprintln!("refine: ball {} round {round} at ({:.2}, {:.2}, {:.2}) points {} → {}", next_id + k as i32, c.x, c.y, c.z, pts.len(), r.as_ref().map_or("no fit".to_string(), |f| format!("block at {:.2?}", f.position())));
+            }
+            r
+        }).collect();
         next_id += balls.len() as i32;
         if extra.is_empty() {
             break;
