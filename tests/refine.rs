@@ -66,3 +66,38 @@ fn refinement_recovers_blocks_of_a_merged_segment() {
     let (again, _) = refine(&survey, &models, vec![sunk], &segments, &vec![false; points.len()], &RefineParams::default(), &refit);
     assert!(again.is_empty(), "the sunk block was kept");
 }
+
+/// Free space: a block floating 1 m above a flat survey pokes into space the UAV saw
+/// through; where the survey is MBES (oblique beams reach under overhangs) nothing is said.
+#[test]
+fn free_space_is_observed_by_uav_not_by_mbes() {
+    let catalog = Catalog::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/blocks/catalog.toml")).unwrap();
+    let model = PoseModel::build(catalog.get("TP4").unwrap(), &ModelParams::default()).unwrap();
+    // A flat patch 4 m × 4 m at z = 0, 5 cm spacing.
+    let points: Vec<Vec3> = (0..80).flat_map(|i| (0..80).map(move |j| Vec3::new(i as f32 * 0.05 - 2.0, j as f32 * 0.05 - 2.0, 0.0))).collect();
+    let at = DVec3::new(0.0, 0.0, 1.0 + 0.5 * model.diameter as f64);
+    let p = RefineParams::default();
+    let uav = vec![0; points.len()];
+    let survey = Survey::new(&points, &uav).unwrap();
+    assert!(survey.free_space_share(&model, glam::DMat3::IDENTITY, at, &p) > 0.9);
+    // Sunk 2 m below the surface, nothing of it is in free space.
+    assert_eq!(survey.free_space_share(&model, glam::DMat3::IDENTITY, DVec3::new(0.0, 0.0, -2.0 - 0.5 * model.diameter as f64), &p), 0.0);
+    let mbes = vec![1; points.len()];
+    let survey = Survey::new(&points, &mbes).unwrap();
+    assert_eq!(survey.free_space_share(&model, glam::DMat3::IDENTITY, at, &p), 0.0);
+}
+
+/// Connected components of a masked point set: two clusters 1 m apart, linked within 0.3 m.
+#[test]
+fn components_split_clusters_apart_and_skip_masked_points() {
+    let mut points: Vec<Vec3> = (0..10).map(|i| Vec3::new(i as f32 * 0.1, 0.0, 0.0)).collect();
+    points.extend((0..10).map(|i| Vec3::new(2.0 + i as f32 * 0.1, 0.0, 0.0)));
+    let sensor = vec![0; points.len()];
+    let survey = Survey::new(&points, &sensor).unwrap();
+    let mut mask = vec![true; points.len()];
+    mask[5] = false;
+    let c = survey.components(&mask, 0.3);
+    assert_eq!(c[5], -1);
+    assert!(c[..5].iter().chain(&c[6..10]).all(|&k| k == c[0]), "{c:?}");
+    assert!(c[10..].iter().all(|&k| k == c[10]) && c[10] != c[0], "{c:?}");
+}
