@@ -91,7 +91,7 @@ pub struct RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.02, leftover_rounds: 2, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, max_free_space: 0.1, min_thickness_rel: 0.03, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY }
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 2, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, max_free_space: 0.1, min_thickness_rel: 0.03, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY }
     }
 }
 
