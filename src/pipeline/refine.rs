@@ -310,7 +310,8 @@ fn polish(survey: &Survey, model: &PoseModel, f: &mut Fitted, p: &RefineParams, 
 }
 
 /// Re-decides the type of a polished block seen mostly by MBES on every survey point
-/// around it, not only its segment's: each other candidate starts from the block's pose, is polished the same
+/// around it, not only its segment's: each candidate of the neighbouring sizes of its
+/// shape starts from the block's pose, is polished the same
 /// way, and wins when it explains at least [`RETYPE_GAIN`] × as many points without
 /// observed surface inside its solid. A segment holding part of a big block (a block
 /// split by the segmentation, or seen in part by a noisy sensor) is often fitted best by
@@ -326,7 +327,11 @@ fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefinePara
     }
     let mut best: Option<(Fitted, usize)> = None;
     for (k, model) in models.iter().enumerate() {
-        if k == f.model {
+        // Only the neighbouring sizes of the same shape (same symmetry group order, diameter
+        // within RETYPE_SIZE_RATIO): a part of a big block looks like a smaller block of its
+        // family, not like another family.
+        let ratio = model.diameter / current.diameter.max(1e-6);
+        if k == f.model || model.symmetry.rotations.len() != current.symmetry.rotations.len() || !(1.0 / RETYPE_SIZE_RATIO..=RETYPE_SIZE_RATIO).contains(&ratio) {
             continue;
         }
         // It can only win with more points than lie within its reach: skip it cheaply
@@ -375,6 +380,9 @@ fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefinePara
 
 /// Another type replaces a block's type when it explains this many times as many points.
 pub const RETYPE_GAIN: f32 = 1.1;
+/// Types tried by [`retype`] differ in diameter by at most this factor (the catalog's
+/// tetrapods step by 2^(1/3) ≈ 1.26 in size).
+pub const RETYPE_SIZE_RATIO: f32 = 1.3;
 
 /// One round of steps 1–3: polishes, removes duplicates, assigns points. Returns the
 /// accepted blocks and the label (block id) per point.
