@@ -89,6 +89,14 @@ pub struct RefineParams {
     pub free_space_margin_mbes_m: f32,
 }
 
+impl RefineParams {
+    /// Whether `inside` points within a block's solid are few enough beside its
+    /// `explained` points (at most [`Self::max_inside_share`] of them, or 3).
+    pub fn inside_allowed(&self, inside: usize, explained: usize) -> bool {
+        inside as f32 <= (self.max_inside_share * explained as f32).max(3.0)
+    }
+}
+
 impl Default for RefineParams {
     fn default() -> Self {
         RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 2, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, max_free_space: 0.1, min_thickness_rel: 0.03, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY }
@@ -359,9 +367,7 @@ fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefinePara
         trial.model = k;
         polish(survey, model, &mut trial, p, TRIAL);
         let (explained, inside) = survey.explained_and_inside(model, trial.rotation(), trial.position(), p);
-        let clean = inside as f32 <= (p.max_inside_share * explained.len() as f32).max(3.0);
-        let bar = best.as_ref().map_or((RETYPE_GAIN * own.len() as f32) as usize, |b| b.1);
-        if clean && explained.len() > bar {
+        if p.inside_allowed(inside, explained.len()) && explained.len() as f32 > bar {
             best = Some((trial, explained.len()));
         }
     }
@@ -417,12 +423,13 @@ fn assign(survey: &Survey, models: &[&PoseModel], blocks: Vec<Fitted>, polished:
         }
         if let Some(m) = models.get(blocks[k].model) {
             let free = survey.free_space_share(m, blocks[k].rotation(), blocks[k].position(), p);
+            let thick = thickness(e.iter().map(|&(i, _)| survey.points[i as usize])) / m.diameter;
             if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
                 let w = blocks[k].position();
                 let mbes = e.iter().filter(|(i, _)| survey.sensor.get(*i as usize) == Some(&1)).count();
-                eprintln!("refine: block {} at ({:.2}, {:.2}, {:.2}) fitness {:.2} explained {} mbes {} free {:.3} inside {} thickness {:.3}", blocks[k].id, w.x, w.y, w.z, blocks[k].fit.winner().scores.fitness, e.len(), mbes, free, inside[k], thickness(e.iter().map(|&(i, _)| survey.points[i as usize])) / m.diameter);
+                eprintln!("refine: block {} at ({:.2}, {:.2}, {:.2}) fitness {:.2} explained {} mbes {} free {:.3} inside {} thickness {thick:.3}", blocks[k].id, w.x, w.y, w.z, blocks[k].fit.winner().scores.fitness, e.len(), mbes, free, inside[k]);
             }
-            let flat = thickness(e.iter().map(|&(i, _)| survey.points[i as usize])) < p.min_thickness_rel * m.diameter;
+            let flat = thick < p.min_thickness_rel;
             if flat {
                 for &(i, _) in e {
                     if let Some(f) = foreground.get_mut(i as usize) {
@@ -430,7 +437,7 @@ fn assign(survey: &Survey, models: &[&PoseModel], blocks: Vec<Fitted>, polished:
                     }
                 }
             }
-            if flat || free > p.max_free_space || inside[k] as f32 > (p.max_inside_share * e.len() as f32).max(3.0) {
+            if flat || free > p.max_free_space || !p.inside_allowed(inside[k], e.len()) {
                 continue;
             }
         }
