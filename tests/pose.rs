@@ -281,3 +281,31 @@ fn fit_cli_writes_a_plan_with_scores() {
     assert!(!run.status.success());
     assert!(String::from_utf8_lossy(&run.stderr).contains("instance"));
 }
+
+/// The alternatives of a fit: per type up to the number asked, the winner's type first among
+/// its own, one of them the block's pose, and the same for the same seed.
+#[test]
+fn alternatives_hold_the_pose_and_are_deterministic() {
+    use blockscan::pose::fit_segment_alternatives;
+    let (block, r, x, points) = posed("TP8", 3, &UAV);
+    let candidates: Vec<&PoseModel> = ["TP4", "TP8"].iter().map(|t| model(t)).collect();
+    let alternatives = fit_segment_alternatives(&points, None, &candidates, &fit_params(), 7, 3).unwrap();
+    assert!(!alternatives.is_empty());
+    for type_name in ["TP4", "TP8"] {
+        let n = alternatives.iter().filter(|a| a.winner().type_name == type_name).count();
+        assert!((1..=3).contains(&n), "{type_name}: {n} alternatives");
+    }
+    let right = alternatives
+        .iter()
+        .filter(|a| a.winner().type_name == "TP8")
+        .any(|a| (a.winner().position - x).length() < 0.05 * block.height && block.symmetry.rotation_distance_deg(r, a.winner().rotation) < 5.0);
+    assert!(right, "no alternative holds the block's pose");
+    // Every alternative keeps the other type's best pose in its slot.
+    for a in &alternatives {
+        assert_eq!(a.fits.len(), 2);
+        assert_eq!(a.fits[a.best].type_name, a.winner().type_name);
+    }
+    let again = fit_segment_alternatives(&points, None, &candidates, &fit_params(), 7, 3).unwrap();
+    let poses = |v: &[SegmentFit]| v.iter().map(|a| (a.best, a.fits.clone())).collect::<Vec<_>>();
+    assert_eq!(poses(&alternatives), poses(&again));
+}

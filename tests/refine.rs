@@ -36,7 +36,7 @@ fn refinement_recovers_blocks_of_a_merged_segment() {
     let blocks = vec![Fitted { id: 1, model: 0, fit }];
     let refit = |idx: &[u32], id: i32| {
         let pts: Vec<Vec3> = idx.iter().map(|&i| points[i as usize]).collect();
-        fit_segment(&pts, None, &models, &params, id as u64).ok().map(|fit| Fitted { id, model: 0, fit })
+        fit_segment(&pts, None, &models, &params, id as u64).ok().map(|fit| Fitted { id, model: 0, fit }).into_iter().collect::<Vec<_>>()
     };
     let (found, labels) = refine(&survey, &models, blocks, &segments, &foreground, &RefineParams::default(), &refit);
     assert_eq!(found.len(), 4, "blocks found: {:?}", found.iter().map(|f| f.fit.winner().position).collect::<Vec<_>>());

@@ -130,6 +130,9 @@ fn majority_sensor(idx: &[u32], sensor: &[i32]) -> Sensor {
     }
 }
 
+/// Poses per type a refinement ball's fit offers ([`crate::pose::fit_segment_alternatives`]).
+pub const BALL_ALTERNATIVES: usize = 4;
+
 /// Runs segmentation and pose on a scene. `progress(stage, share)` is called as work
 /// goes; `cancel` makes it return an error at the next stage boundary or tile.
 pub fn detect(
@@ -235,7 +238,7 @@ pub fn detect(
     let fitted = match (&options.refine, &survey) {
         (Some(params), Some(survey)) => {
             progress(Stage::Refine, 0.0);
-            let refit = |idx: &[u32], id: i32| -> Option<refine::Fitted> {
+            let refit = |idx: &[u32], id: i32| -> Vec<refine::Fitted> {
                 // UAV parameters even for MBES balls: the MBES noise level (a wider trimming and
                 // inlier distance) lost blocks on the held-out scenes (armour 100: recall
                 // 87.5 → 85.1 % at IoU 0.5).
@@ -244,9 +247,19 @@ pub fn detect(
                 fp.model = model_params;
                 let seed = options.seed ^ (id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
                 let (pts, normals) = normals_of(idx);
-                let f = crate::pose::fit_segment(&pts, Some(&normals), &candidates, &fp, seed).ok()?;
-                plausible(&f, &pts, catalog).ok()?;
-                Some(refine::Fitted { id, model: model_index(&f)?, fit: f })
+                let Ok(mut alternatives) = crate::pose::fit_segment_alternatives(&pts, Some(&normals), &candidates, &fp, seed, BALL_ALTERNATIVES) else { return Vec::new() };
+                // The fit's own choice (the type that scores best, its best pose) first.
+                if let Some(own) = alternatives.first().and_then(|a| crate::pose::classify::best_type(&a.fits))
+                    && let Some(k) = alternatives.iter().position(|a| a.best == own)
+                {
+                    let first = alternatives.remove(k);
+                    alternatives.insert(0, first);
+                }
+                alternatives
+                    .into_iter()
+                    .filter(|f| plausible(f, &pts, catalog).is_ok())
+                    .filter_map(|f| Some(refine::Fitted { id, model: model_index(&f)?, fit: f }))
+                    .collect()
             };
             // Leftovers are looked for among the block points: the network's block/ground
             // call, else every segmented point.

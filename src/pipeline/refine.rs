@@ -14,7 +14,11 @@
 //! 3. Every point goes to the accepted block whose surface is nearest, within tolerance.
 //! 4. Each piece of a segment left unexplained (per plan cell of half the largest block
 //!    diameter) seeds a ball of that radius of unexplained points, fitted once — a second block hidden in a merged segment, or
-//!    a block cut into fragments — and steps 1–3 repeat; twice.
+//!    a block cut into fragments — and steps 1–3 repeat; twice. The ball's fit offers
+//!    several poses per type and the survey picks one ([`choose`]): a ball often holds only
+//!    part of a block, which poses that put the rest of it elsewhere fit as well.
+//!
+//! Blocks most of whose points the segmentation calls ground are dropped in step 2 too.
 
 use crate::pose::icp::{IcpParams, refine as icp_refine};
 use crate::pose::{PoseModel, SegmentFit};
@@ -87,6 +91,9 @@ pub struct RefineParams {
     /// overhanging legs, so the highest sounding of a column can lie below a block that
     /// is there; on the MBES held-out scenes a 0.3 m margin still dropped right poses.
     pub free_space_margin_mbes_m: f32,
+    /// A block fewer of whose explained points than this share are called block points by
+    /// the segmentation (its foreground) is ground.
+    pub min_foreground_share: f32,
 }
 
 impl RefineParams {
@@ -95,11 +102,17 @@ impl RefineParams {
     pub fn inside_allowed(&self, inside: usize, explained: usize) -> bool {
         inside as f32 <= (self.max_inside_share * explained as f32).max(3.0)
     }
+
+    /// Whether enough of a block's `explained` points are ones the segmentation calls block
+    /// points (`called_block`, at least [`Self::min_foreground_share`]).
+    pub fn foreground_enough(&self, called_block: usize, explained: usize) -> bool {
+        called_block as f32 >= self.min_foreground_share * explained as f32
+    }
 }
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 2, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, max_free_space: 0.1, min_thickness_rel: 0.03, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY }
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 2, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, max_free_space: 0.1, min_thickness_rel: 0.03, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5 }
     }
 }
 
@@ -390,6 +403,38 @@ pub const RETYPE_GAIN: f32 = 1.1;
 /// tetrapods step by 2^(1/3) ≈ 1.26 in size).
 pub const RETYPE_SIZE_RATIO: f32 = 1.3;
 
+/// The pose of a ball's fit that refinement keeps: of the alternatives (the fit's own
+/// choice first), the one explaining the most survey points no accepted block explains,
+/// (and the segmentation calls block points) among those that pass the tests of step 2
+/// (not ground, no observed free space or surface inside); the fit's own choice when none passes (polishing may still save it).
+/// A ball holding part of a block is fitted equally well by poses that put the rest of the
+/// block elsewhere; the survey around tells them apart.
+fn choose(survey: &Survey, models: &[&PoseModel], alternatives: Vec<Fitted>, labels: &[i32], foreground: &[bool], p: &RefineParams) -> Option<Fitted> {
+    if alternatives.len() <= 1 {
+        return alternatives.into_iter().next();
+    }
+    let mut best: Option<(usize, usize)> = None;
+    for (k, f) in alternatives.iter().enumerate() {
+        let Some(m) = models.get(f.model) else { continue };
+        let (e, inside) = survey.explained_and_inside(m, f.rotation(), f.position(), p);
+        if e.len() < p.min_points || !p.inside_allowed(inside, e.len()) {
+            continue;
+        }
+        if thickness(e.iter().map(|&(i, _)| survey.points[i as usize])) < p.min_thickness_rel * m.diameter || survey.free_space_share(m, f.rotation(), f.position(), p) > p.max_free_space {
+            continue;
+        }
+        if !p.foreground_enough(e.iter().filter(|(i, _)| foreground.get(*i as usize).copied().unwrap_or(false)).count(), e.len()) {
+            continue;
+        }
+        let new = e.iter().filter(|(i, _)| labels.get(*i as usize).is_some_and(|&l| l < 0) && foreground.get(*i as usize).copied().unwrap_or(false)).count();
+        if best.is_none_or(|(_, n)| new > n) {
+            best = Some((k, new));
+        }
+    }
+    let k = best.map_or(0, |b| b.0);
+    alternatives.into_iter().nth(k)
+}
+
 /// One round of steps 1–3: polishes, removes duplicates, assigns points. Returns the
 /// accepted blocks and the label (block id) per point.
 /// `foreground` loses the points of fits found to be ground (flat), so that later rounds
@@ -437,7 +482,8 @@ fn assign(survey: &Survey, models: &[&PoseModel], blocks: Vec<Fitted>, polished:
                     }
                 }
             }
-            if flat || free > p.max_free_space || !p.inside_allowed(inside[k], e.len()) {
+            let called_block = e.iter().filter(|(i, _)| foreground.get(*i as usize).copied().unwrap_or(false)).count();
+            if flat || free > p.max_free_space || !p.inside_allowed(inside[k], e.len()) || !p.foreground_enough(called_block, e.len()) {
                 continue;
             }
         }
@@ -512,9 +558,9 @@ pub fn calibrate(survey: &Survey, models: &[&PoseModel], blocks: &[Fitted], p: &
 /// Refines fitted blocks against the whole survey (see the module notes). `segments`
 /// are the segmentation's labels and `foreground` says which points may be block points
 /// (step 4 seeds from unexplained foreground points, by segment and plan cell);
-/// `refit(indices, id)` fits a new block on those survey points and returns it when
-/// plausible. Returns the blocks and
-/// per-point labels.
+/// `refit(indices, id)` fits a new block on those survey points and returns its plausible
+/// poses, the fit's own choice first (alternatives after it: see [`choose`]). Returns the
+/// blocks and per-point labels.
 pub fn refine(
     survey: &Survey,
     models: &[&PoseModel],
@@ -522,7 +568,7 @@ pub fn refine(
     segments: &[i32],
     foreground: &[bool],
     p: &RefineParams,
-    refit: &(dyn Fn(&[u32], i32) -> Option<Fitted> + Sync),
+    refit: &(dyn Fn(&[u32], i32) -> Vec<Fitted> + Sync),
 ) -> (Vec<Fitted>, Vec<i32>) {
     let calibrated = calibrate(survey, models, &blocks, p);
     let p = &calibrated;
@@ -593,10 +639,13 @@ pub fn refine(
             }
         }
         let extra: Vec<Fitted> = balls.par_iter().enumerate().filter_map(|(k, pts)| {
-            let r = refit(pts, next_id + k as i32);
+            let r = choose(survey, models, refit(pts, next_id + k as i32), &labels, &foreground, p);
             if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
                 let c = pts.iter().fold(Vec3::ZERO, |a, &i| a + survey.points[i as usize]) / pts.len().max(1) as f32;
                 eprintln!("refine: ball {} round {round} at ({:.2}, {:.2}, {:.2}) points {} → {}", next_id + k as i32, c.x, c.y, c.z, pts.len(), r.as_ref().map_or("no fit".to_string(), |f| format!("block at {:.2?}", f.position())));
+                if std::env::var_os("BLOCKSCAN_DEBUG_BALLS").is_some() {
+                    eprintln!("refine: ball {} members {:?}", next_id + k as i32, pts);
+                }
             }
             r
         }).collect();

@@ -279,58 +279,107 @@ pub fn fit_segment(
     params: &FitParams,
     seed: u64,
 ) -> Result<SegmentFit, PoseError> {
-    params.check()?;
-    if candidates.is_empty() {
-        return Err(PoseError::NoCandidates);
-    }
-    if let Some(n) = normals
-        && n.len() != points.len()
-    {
-        return Err(PoseError::NormalsMismatch { points: points.len(), normals: n.len() });
-    }
-    let t0 = Instant::now();
-    let keep: Vec<usize> = (0..points.len())
-        .filter(|&i| points[i].is_finite() && normals.is_none_or(|n| n[i].is_finite()))
-        .collect();
-    if keep.len() < params.min_points.max(3) {
-        return Err(PoseError::TooFewPoints { points: keep.len(), needed: params.min_points.max(3) });
-    }
-    let centre = keep.iter().fold(DVec3::ZERO, |a, &i| a + points[i].as_dvec3()) / keep.len() as f64;
-    let local: Vec<Vec3> = keep.iter().map(|&i| (points[i].as_dvec3() - centre).as_vec3()).collect();
-    let local_normals = match normals {
-        Some(n) => keep.iter().map(|&i| n[i].normalize_or(Vec3::Z)).collect(),
-        None => normals::estimate_normals(&local, params.normal_k)?,
-    };
-    let tree = kd_tree(&local)?;
-    let spacing = point_spacing(&local, &tree);
-    let mut times = StageTimes { normals: t0.elapsed(), ..StageTimes::default() };
-
-    // A fixed, seeded order of the points: the voting references and the ICP subset are
-    // prefixes of it.
-    let mut order: Vec<usize> = (0..local.len()).collect();
-    order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
-
+    let mut prepared = Prepared::new(points, normals, candidates, params, seed)?;
     let mut fits = Vec::with_capacity(candidates.len());
     for model in candidates {
-        if let Some(fit) = fit_type(model, &local, &local_normals, &tree, &order, spacing, params, &mut times)? {
-            fits.push(TypeFit { position: fit.position + centre, ..fit });
+        if let Some(fit) = fit_type(model, &mut prepared, params, 1)?.into_iter().next() {
+            fits.push(fit);
         }
     }
     let best = classify::best_type(&fits).ok_or(PoseError::NoHypothesis)?;
-    Ok(SegmentFit { best, fits, points: keep.len(), times })
+    Ok(SegmentFit { best, fits, points: prepared.points.len(), times: prepared.times })
 }
 
-#[allow(clippy::too_many_arguments)]
-fn fit_type(
-    model: &PoseModel,
+/// Like [`fit_segment`], but every type gives up to `per_type` refined poses (its best
+/// vote clusters, each refined by ICP, best first) instead of one: for a partial view the
+/// pose that best fits the segment's points is often not the block's, and a caller that
+/// can judge poses on more than the segment (refinement, on the whole survey) picks among
+/// them. Each alternative is a [`SegmentFit`] whose winner is that pose; the other types'
+/// slots hold their best poses.
+pub fn fit_segment_alternatives(
     points: &[Vec3],
-    normals: &[Vec3],
-    tree: &ImmutableKdTree<f32, 3>,
-    order: &[usize],
-    spacing: f32,
+    normals: Option<&[Vec3]>,
+    candidates: &[&PoseModel],
     params: &FitParams,
-    times: &mut StageTimes,
-) -> Result<Option<TypeFit>, PoseError> {
+    seed: u64,
+    per_type: usize,
+) -> Result<Vec<SegmentFit>, PoseError> {
+    let mut prepared = Prepared::new(points, normals, candidates, params, seed)?;
+    let mut per_model: Vec<Vec<TypeFit>> = Vec::with_capacity(candidates.len());
+    for model in candidates {
+        let fits = fit_type(model, &mut prepared, params, per_type.max(1))?;
+        if !fits.is_empty() {
+            per_model.push(fits);
+        }
+    }
+    let best_fits: Vec<TypeFit> = per_model.iter().filter_map(|f| f.first().cloned()).collect();
+    if best_fits.is_empty() {
+        return Err(PoseError::NoHypothesis);
+    }
+    let mut out = Vec::new();
+    for (k, alternatives) in per_model.into_iter().enumerate() {
+        for a in alternatives {
+            let mut fits = best_fits.clone();
+            fits[k] = a;
+            out.push(SegmentFit { best: k, fits, points: prepared.points.len(), times: prepared.times });
+        }
+    }
+    Ok(out)
+}
+
+/// A segment made ready for fitting: finite points about their centroid, normals, index,
+/// spacing and the seeded point order.
+struct Prepared {
+    centre: DVec3,
+    points: Vec<Vec3>,
+    normals: Vec<Vec3>,
+    tree: ImmutableKdTree<f32, 3>,
+    spacing: f32,
+    order: Vec<usize>,
+    times: StageTimes,
+}
+
+impl Prepared {
+    fn new(points: &[Vec3], normals: Option<&[Vec3]>, candidates: &[&PoseModel], params: &FitParams, seed: u64) -> Result<Prepared, PoseError> {
+        params.check()?;
+        if candidates.is_empty() {
+            return Err(PoseError::NoCandidates);
+        }
+        if let Some(n) = normals
+            && n.len() != points.len()
+        {
+            return Err(PoseError::NormalsMismatch { points: points.len(), normals: n.len() });
+        }
+        let t0 = Instant::now();
+        let keep: Vec<usize> = (0..points.len())
+            .filter(|&i| points[i].is_finite() && normals.is_none_or(|n| n[i].is_finite()))
+            .collect();
+        if keep.len() < params.min_points.max(3) {
+            return Err(PoseError::TooFewPoints { points: keep.len(), needed: params.min_points.max(3) });
+        }
+        let centre = keep.iter().fold(DVec3::ZERO, |a, &i| a + points[i].as_dvec3()) / keep.len() as f64;
+        let local: Vec<Vec3> = keep.iter().map(|&i| (points[i].as_dvec3() - centre).as_vec3()).collect();
+        let local_normals = match normals {
+            Some(n) => keep.iter().map(|&i| n[i].normalize_or(Vec3::Z)).collect(),
+            None => normals::estimate_normals(&local, params.normal_k)?,
+        };
+        let tree = kd_tree(&local)?;
+        let spacing = point_spacing(&local, &tree);
+        let times = StageTimes { normals: t0.elapsed(), ..StageTimes::default() };
+        // A fixed, seeded order of the points: the voting references and the ICP subset are
+        // prefixes of it.
+        let mut order: Vec<usize> = (0..local.len()).collect();
+        order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+        Ok(Prepared { centre, points: local, normals: local_normals, tree, spacing, order, times })
+    }
+}
+
+/// The refined poses of one type, best first: with `alternatives` 1 the best of the top
+/// clusters (refining stops at the first that fits well enough), else up to that many of
+/// them, all refined. Positions are in the input frame.
+fn fit_type(model: &PoseModel, prepared: &mut Prepared, params: &FitParams, alternatives: usize) -> Result<Vec<TypeFit>, PoseError> {
+    let Prepared { centre, points, normals, tree, spacing, order, times } = prepared;
+    let (points, normals, tree, spacing, order) = (&points[..], &normals[..], &*tree, *spacing, &order[..]);
     let t = Instant::now();
     // Scene subsampling in the seeded order, so the kept point of a cell is random but
     // reproducible.
@@ -342,7 +391,7 @@ fn fit_type(
     let sn: Vec<Vec3> = kept.iter().map(|&i| ordered_nrm[i]).collect();
     if sp.len() < 3 {
         times.vote += t.elapsed();
-        return Ok(None);
+        return Ok(Vec::new());
     }
     let scene_tree = kd_tree(&sp)?;
     let n_ref = ((sp.len() as f32 * params.reference_fraction).ceil() as usize)
@@ -366,7 +415,7 @@ fn fit_type(
     );
     times.cluster += t.elapsed();
     if clusters.is_empty() {
-        return Ok(None);
+        return Ok(Vec::new());
     }
 
     let t = Instant::now();
@@ -379,34 +428,41 @@ fn fit_type(
         huber: tau,
         coarse_points: params.icp_points / 3,
     };
-    let mut best: Option<(icp::IcpResult, u32)> = None;
-    for c in clusters.iter().take(params.icp_candidates.max(1)) {
+    let better = |r: &icp::IcpResult, b: &icp::IcpResult| r.inliers > b.inliers || (r.inliers == b.inliers && r.inlier_rmse < b.inlier_rmse);
+    let mut refined: Vec<(icp::IcpResult, u32)> = Vec::new();
+    for c in clusters.iter().take(params.icp_candidates.max(alternatives)) {
         let r = icp::refine(&model.surface, &icp_pts, c.rotation, c.translation, &icp_params);
-        let better = match &best {
-            None => true,
-            Some((b, _)) => r.inliers > b.inliers || (r.inliers == b.inliers && r.inlier_rmse < b.inlier_rmse),
-        };
-        if better {
-            best = Some((r, c.votes));
+        let good = r.inliers as f32 >= params.icp_accept * icp_pts.len() as f32;
+        if alternatives > 1 {
+            refined.push((r, c.votes));
+            continue;
         }
-        if r.inliers as f32 >= params.icp_accept * icp_pts.len() as f32 {
+        if refined.first().is_none_or(|(b, _)| better(&r, b)) {
+            refined = vec![(r, c.votes)];
+        }
+        if good {
             break;
         }
     }
+    // Best first (a stable sort: equal poses keep the clusters' order).
+    refined.sort_by(|(a, _), (b, _)| b.inliers.cmp(&a.inliers).then(a.inlier_rmse.total_cmp(&b.inlier_rmse)));
+    refined.truncate(alternatives);
     times.icp += t.elapsed();
-    let Some((refined, votes)) = best else { return Ok(None) };
 
     let t = Instant::now();
     let reach = (2.0 * tau).max(1.5 * spacing);
-    let scores = score::score(model, points, tree, refined.rotation, refined.translation, tau, params.view, reach);
+    let out = refined
+        .into_iter()
+        .map(|(r, votes)| TypeFit {
+            type_name: model.type_name.clone(),
+            rotation: model.symmetry.canonical(r.rotation),
+            position: r.translation + *centre,
+            scores: score::score(model, points, tree, r.rotation, r.translation, tau, params.view, reach),
+            votes,
+        })
+        .collect();
     times.score += t.elapsed();
-    Ok(Some(TypeFit {
-        type_name: model.type_name.clone(),
-        rotation: model.symmetry.canonical(refined.rotation),
-        position: refined.translation,
-        scores,
-        votes,
-    }))
+    Ok(out)
 }
 
 fn kd_tree(points: &[Vec3]) -> Result<ImmutableKdTree<f32, 3>, PoseError> {
