@@ -263,6 +263,12 @@ pub fn detect(
             };
             // Leftovers are looked for among the block points: the network's block/ground
             // call, else every segmented point.
+            // Without the network there is no ground call to drop blocks by: region growing
+            // leaves many block points unsegmented.
+            let params = &match foreground {
+                Some(_) => *params,
+                None => refine::RefineParams { min_foreground_share: 0.0, ..*params },
+            };
             let foreground = foreground.unwrap_or_else(|| labels.iter().map(|&l| l >= 0).collect());
             let (blocks, refined) = refine::refine(survey, &candidates, fitted, &labels, &foreground, params, &refit);
             labels = refined;

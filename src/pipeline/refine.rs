@@ -413,33 +413,56 @@ fn choose(survey: &Survey, models: &[&PoseModel], alternatives: Vec<Fitted>, lab
     if alternatives.len() <= 1 {
         return alternatives.into_iter().next();
     }
-    let mut best: Option<(usize, usize)> = None;
+    let called_block = |i: u32| foreground.get(i as usize).copied().unwrap_or(false);
+    // The cheap tests first, on every alternative; the costlier ones best first.
+    let mut ranked: Vec<(usize, usize, Vec<(u32, f32)>)> = Vec::new();
     for (k, f) in alternatives.iter().enumerate() {
         let Some(m) = models.get(f.model) else { continue };
         let (e, inside) = survey.explained_and_inside(m, f.rotation(), f.position(), p);
-        if e.len() < p.min_points || !p.inside_allowed(inside, e.len()) {
+        if e.len() < p.min_points || !p.inside_allowed(inside, e.len()) || !p.foreground_enough(e.iter().filter(|(i, _)| called_block(*i)).count(), e.len()) {
             continue;
         }
-        if thickness(e.iter().map(|&(i, _)| survey.points[i as usize])) < p.min_thickness_rel * m.diameter || survey.free_space_share(m, f.rotation(), f.position(), p) > p.max_free_space {
-            continue;
-        }
-        if !p.foreground_enough(e.iter().filter(|(i, _)| foreground.get(*i as usize).copied().unwrap_or(false)).count(), e.len()) {
-            continue;
-        }
-        let new = e.iter().filter(|(i, _)| labels.get(*i as usize).is_some_and(|&l| l < 0) && foreground.get(*i as usize).copied().unwrap_or(false)).count();
-        if best.is_none_or(|(_, n)| new > n) {
-            best = Some((k, new));
-        }
+        let new = e.iter().filter(|(i, _)| labels.get(*i as usize).is_some_and(|&l| l < 0) && called_block(*i)).count();
+        ranked.push((k, new, e));
     }
-    let k = best.map_or(0, |b| b.0);
+    ranked.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+    let chosen = ranked.into_iter().find(|(k, _, e)| {
+        let f = &alternatives[*k];
+        models.get(f.model).is_some_and(|m| {
+            thickness(e.iter().map(|&(i, _)| survey.points[i as usize])) >= p.min_thickness_rel * m.diameter && survey.free_space_share(m, f.rotation(), f.position(), p) <= p.max_free_space
+        })
+    });
+    let k = chosen.map_or(0, |c| c.0);
     alternatives.into_iter().nth(k)
+}
+
+/// What step 2 judges a posed block by; fixed once the block is polished (the survey
+/// does not change), so it is worked out once per block.
+#[derive(Clone, Debug, Default)]
+struct Judged {
+    /// Explained points (index, distance), ascending.
+    explained: Vec<(u32, f32)>,
+    /// Observed points inside the solid.
+    inside: usize,
+    /// Share of the surface in observed free space.
+    free: f32,
+    /// [`thickness`] of the explained points, × the block's diameter.
+    thickness: f32,
 }
 
 /// One round of steps 1–3: polishes, removes duplicates, assigns points. Returns the
 /// accepted blocks and the label (block id) per point.
 /// `foreground` loses the points of fits found to be ground (flat), so that later rounds
 /// do not seed balls there.
-fn assign(survey: &Survey, models: &[&PoseModel], blocks: Vec<Fitted>, polished: &mut std::collections::HashSet<i32>, foreground: &mut [bool], p: &RefineParams) -> (Vec<Fitted>, Vec<i32>) {
+fn assign(
+    survey: &Survey,
+    models: &[&PoseModel],
+    blocks: Vec<Fitted>,
+    polished: &mut std::collections::HashSet<i32>,
+    judged: &mut std::collections::HashMap<i32, Judged>,
+    foreground: &mut [bool],
+    p: &RefineParams,
+) -> (Vec<Fitted>, Vec<i32>) {
     let mut blocks = blocks;
     blocks.par_iter_mut().filter(|f| !polished.contains(&f.id)).for_each(|f| {
         if let Some(m) = models.get(f.model) {
@@ -450,31 +473,42 @@ fn assign(survey: &Survey, models: &[&PoseModel], blocks: Vec<Fitted>, polished:
         }
     });
     polished.extend(blocks.iter().map(|f| f.id));
-    let (explained, inside): (Vec<Vec<(u32, f32)>>, Vec<usize>) = blocks
+    let fresh: Vec<(i32, Judged)> = blocks
         .par_iter()
-        .map(|f| models.get(f.model).map(|m| survey.explained_and_inside(m, f.rotation(), f.position(), p)).unwrap_or_default())
-        .unzip();
+        .filter(|f| !judged.contains_key(&f.id))
+        .map(|f| {
+            let j = models.get(f.model).map_or_else(Judged::default, |m| {
+                let (explained, inside) = survey.explained_and_inside(m, f.rotation(), f.position(), p);
+                let free = survey.free_space_share(m, f.rotation(), f.position(), p);
+                let thickness = thickness(explained.iter().map(|&(i, _)| survey.points[i as usize])) / m.diameter;
+                Judged { explained, inside, free, thickness }
+            });
+            (f.id, j)
+        })
+        .collect();
+    judged.extend(fresh);
+    let empty = Judged::default();
+    let judged_of: Vec<&Judged> = blocks.iter().map(|f| judged.get(&f.id).unwrap_or(&empty)).collect();
     let mut order: Vec<usize> = (0..blocks.len()).collect();
-    let weight = |k: usize| blocks[k].fit.winner().scores.fitness * explained[k].len() as f64;
+    let weight = |k: usize| blocks[k].fit.winner().scores.fitness * judged_of[k].explained.len() as f64;
     order.sort_by(|&a, &b| weight(b).total_cmp(&weight(a)).then(blocks[a].id.cmp(&blocks[b].id)));
     let n = survey.points.len();
     let mut best: Vec<(f32, i32)> = vec![(f32::INFINITY, -1); n];
     let mut taken = vec![false; n];
     let mut accepted = Vec::new();
     for k in order {
-        let e = &explained[k];
+        let j = judged_of[k];
+        let e = &j.explained;
         if e.len() < p.min_points {
             continue;
         }
-        if let Some(m) = models.get(blocks[k].model) {
-            let free = survey.free_space_share(m, blocks[k].rotation(), blocks[k].position(), p);
-            let thick = thickness(e.iter().map(|&(i, _)| survey.points[i as usize])) / m.diameter;
+        if models.get(blocks[k].model).is_some() {
             if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
                 let w = blocks[k].position();
                 let mbes = e.iter().filter(|(i, _)| survey.sensor.get(*i as usize) == Some(&1)).count();
-                eprintln!("refine: block {} at ({:.2}, {:.2}, {:.2}) fitness {:.2} explained {} mbes {} free {:.3} inside {} thickness {thick:.3}", blocks[k].id, w.x, w.y, w.z, blocks[k].fit.winner().scores.fitness, e.len(), mbes, free, inside[k]);
+                eprintln!("refine: block {} at ({:.2}, {:.2}, {:.2}) fitness {:.2} explained {} mbes {} free {:.3} inside {} thickness {:.3}", blocks[k].id, w.x, w.y, w.z, blocks[k].fit.winner().scores.fitness, e.len(), mbes, j.free, j.inside, j.thickness);
             }
-            let flat = thick < p.min_thickness_rel;
+            let flat = j.thickness < p.min_thickness_rel;
             if flat {
                 for &(i, _) in e {
                     if let Some(f) = foreground.get_mut(i as usize) {
@@ -483,7 +517,7 @@ fn assign(survey: &Survey, models: &[&PoseModel], blocks: Vec<Fitted>, polished:
                 }
             }
             let called_block = e.iter().filter(|(i, _)| foreground.get(*i as usize).copied().unwrap_or(false)).count();
-            if flat || free > p.max_free_space || !p.inside_allowed(inside[k], e.len()) || !p.foreground_enough(called_block, e.len()) {
+            if flat || j.free > p.max_free_space || !p.inside_allowed(j.inside, e.len()) || !p.foreground_enough(called_block, e.len()) {
                 continue;
             }
         }
@@ -573,8 +607,9 @@ pub fn refine(
     let calibrated = calibrate(survey, models, &blocks, p);
     let p = &calibrated;
     let mut polished = std::collections::HashSet::new();
+    let mut judged = std::collections::HashMap::new();
     let mut foreground: Vec<bool> = (0..survey.points.len()).map(|i| foreground.get(i).copied().unwrap_or(false)).collect();
-    let (mut blocks, mut labels) = assign(survey, models, blocks, &mut polished, &mut foreground, p);
+    let (mut blocks, mut labels) = assign(survey, models, blocks, &mut polished, &mut judged, &mut foreground, p);
     let reach = models.iter().map(|m| m.diameter).fold(0.0f32, f32::max) * 0.5;
     let mut next_id = blocks.iter().map(|f| f.id).chain(segments.iter().copied()).max().unwrap_or(0) + 1;
     for round in 0..p.leftover_rounds {
@@ -654,7 +689,7 @@ pub fn refine(
             break;
         }
         blocks.extend(extra);
-        (blocks, labels) = assign(survey, models, blocks, &mut polished, &mut foreground, p);
+        (blocks, labels) = assign(survey, models, blocks, &mut polished, &mut judged, &mut foreground, p);
     }
     (blocks, labels)
 }
