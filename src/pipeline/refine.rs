@@ -415,7 +415,9 @@ fn choose(survey: &Survey, models: &[&PoseModel], alternatives: Vec<Fitted>, lab
     }
     let called_block = |i: u32| foreground.get(i as usize).copied().unwrap_or(false);
     // The cheap tests first, on every alternative; the costlier ones best first.
-    let mut ranked: Vec<(usize, usize, Vec<(u32, f32)>)> = Vec::new();
+    // (alternative, new points explained, explained points)
+    type Ranked = (usize, usize, Vec<(u32, f32)>);
+    let mut ranked: Vec<Ranked> = Vec::new();
     for (k, f) in alternatives.iter().enumerate() {
         let Some(m) = models.get(f.model) else { continue };
         let (e, inside) = survey.explained_and_inside(m, f.rotation(), f.position(), p);
