@@ -101,3 +101,43 @@ fn components_split_clusters_apart_and_skip_masked_points() {
     assert!(c[..5].iter().chain(&c[6..10]).all(|&k| k == c[0]), "{c:?}");
     assert!(c[10..].iter().all(|&k| k == c[10]) && c[10] != c[0], "{c:?}");
 }
+
+/// A ball's fit offers alternatives; refinement keeps the one the survey supports, not
+/// simply the first: with a wrong pose offered first (the right one shifted along the row
+/// into empty space), all four blocks of a merged segment are still found.
+#[test]
+fn the_survey_picks_among_a_balls_alternatives() {
+    let catalog = Catalog::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/blocks/catalog.toml")).unwrap();
+    let tp4 = catalog.get("TP4").unwrap();
+    let model = PoseModel::build(tp4, &ModelParams::default()).unwrap();
+    let models = [&model];
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let step = 1.0 * tp4.diameter;
+    let placed: Vec<Placed> =
+        (0..4).map(|i| Placed { block: tp4, rotation: random_rotation(&mut rng), position: DVec3::new(i as f64 * step, 0.0, 0.0) }).collect();
+    let (points, truth) = simulate(&placed, &UAV, 11).unwrap();
+    let sensor = vec![0; points.len()];
+    let survey = Survey::new(&points, &sensor).unwrap();
+    let segments = vec![0; points.len()];
+    let foreground = vec![true; points.len()];
+    let first: Vec<Vec3> = points.iter().zip(&truth).filter(|(_, t)| **t == 0).map(|(p, _)| *p).collect();
+    let params = FitParams::default();
+    let blocks = vec![Fitted { id: 1, model: 0, fit: fit_segment(&first, None, &models, &params, 1).unwrap() }];
+    let shifted = |f: &Fitted| {
+        let mut wrong = f.clone();
+        let w = wrong.fit.best;
+        wrong.fit.fits[w].position.y += 3.0 * step;
+        wrong
+    };
+    let fit_ball = |idx: &[u32], id: i32| -> Option<Fitted> {
+        let pts: Vec<Vec3> = idx.iter().map(|&i| points[i as usize]).collect();
+        fit_segment(&pts, None, &models, &params, id as u64).ok().map(|fit| Fitted { id, model: 0, fit })
+    };
+    let wrong_then_right = |idx: &[u32], id: i32| -> Vec<Fitted> { fit_ball(idx, id).map(|right| vec![shifted(&right), right]).unwrap_or_default() };
+    let wrong_only = |idx: &[u32], id: i32| -> Vec<Fitted> { fit_ball(idx, id).map(|right| vec![shifted(&right)]).unwrap_or_default() };
+    let (found, _) = refine(&survey, &models, blocks.clone(), &segments, &foreground, &RefineParams::default(), &wrong_then_right);
+    assert_eq!(found.len(), 4, "blocks found: {:?}", found.iter().map(|f| f.fit.winner().position).collect::<Vec<_>>());
+    // Offered only the wrong pose, refinement keeps what it can explain: block 0 alone.
+    let (alone, _) = refine(&survey, &models, blocks, &segments, &foreground, &RefineParams::default(), &wrong_only);
+    assert_eq!(alone.len(), 1, "wrong poses were kept: {:?}", alone.iter().map(|f| f.fit.winner().position).collect::<Vec<_>>());
+}
