@@ -13,18 +13,25 @@ use std::path::Path;
 
 const UAV: SensorSim = SensorSim { density_per_m2: 500.0, noise_m: 0.015, view: DVec3::Z };
 
-#[test]
-fn refinement_recovers_blocks_of_a_merged_segment() {
+/// Four TP4 in a row, their bounding spheres touching (one region holds them all), seen
+/// by the UAV: the model, the points with their truth block, the blocks' positions and
+/// the spacing of the row.
+fn four_in_a_row() -> (PoseModel, Vec<Vec3>, Vec<i32>, Vec<DVec3>, f64) {
     let catalog = Catalog::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/blocks/catalog.toml")).unwrap();
     let tp4 = catalog.get("TP4").unwrap();
     let model = PoseModel::build(tp4, &ModelParams::default()).unwrap();
-    let models = [&model];
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    // Four blocks in a row, their bounding spheres touching (one region holds them all).
     let step = 1.0 * tp4.diameter;
     let placed: Vec<Placed> =
         (0..4).map(|i| Placed { block: tp4, rotation: random_rotation(&mut rng), position: DVec3::new(i as f64 * step, 0.0, 0.0) }).collect();
     let (points, truth) = simulate(&placed, &UAV, 11).unwrap();
+    (model, points, truth, placed.iter().map(|p| p.position).collect(), step)
+}
+
+#[test]
+fn refinement_recovers_blocks_of_a_merged_segment() {
+    let (model, points, truth, positions, _) = four_in_a_row();
+    let models = [&model];
     let sensor = vec![0; points.len()];
     let survey = Survey::new(&points, &sensor).unwrap();
     // The segmentation merged everything; only block 0 was fitted (from its own points).
@@ -40,9 +47,9 @@ fn refinement_recovers_blocks_of_a_merged_segment() {
     };
     let (found, labels) = refine(&survey, &models, blocks, &segments, &foreground, &RefineParams::default(), &refit);
     assert_eq!(found.len(), 4, "blocks found: {:?}", found.iter().map(|f| f.fit.winner().position).collect::<Vec<_>>());
-    for p in &placed {
-        let nearest = found.iter().map(|f| f.fit.winner().position.distance(p.position)).fold(f64::INFINITY, f64::min);
-        assert!(nearest < 0.02, "a block at {:?} was found {nearest:.3} m away", p.position);
+    for p in &positions {
+        let nearest = found.iter().map(|f| f.fit.winner().position.distance(*p)).fold(f64::INFINITY, f64::min);
+        assert!(nearest < 0.02, "a block at {p:?} was found {nearest:.3} m away");
     }
     // Points go to the block they lie on: the label of each truth block is one id.
     let mut agree = 0;
@@ -107,15 +114,8 @@ fn components_split_clusters_apart_and_skip_masked_points() {
 /// into empty space), all four blocks of a merged segment are still found.
 #[test]
 fn the_survey_picks_among_a_balls_alternatives() {
-    let catalog = Catalog::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/blocks/catalog.toml")).unwrap();
-    let tp4 = catalog.get("TP4").unwrap();
-    let model = PoseModel::build(tp4, &ModelParams::default()).unwrap();
+    let (model, points, truth, _, step) = four_in_a_row();
     let models = [&model];
-    let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let step = 1.0 * tp4.diameter;
-    let placed: Vec<Placed> =
-        (0..4).map(|i| Placed { block: tp4, rotation: random_rotation(&mut rng), position: DVec3::new(i as f64 * step, 0.0, 0.0) }).collect();
-    let (points, truth) = simulate(&placed, &UAV, 11).unwrap();
     let sensor = vec![0; points.len()];
     let survey = Survey::new(&points, &sensor).unwrap();
     let segments = vec![0; points.len()];

@@ -413,7 +413,7 @@ fn choose(survey: &Survey, models: &[&PoseModel], alternatives: Vec<Fitted>, lab
     if alternatives.len() <= 1 {
         return alternatives.into_iter().next();
     }
-    let called_block = |i: u32| foreground.get(i as usize).copied().unwrap_or(false);
+    let is_block = |i: u32| foreground.get(i as usize).copied().unwrap_or(false);
     // The cheap tests first, on every alternative; the costlier ones best first.
     // (alternative, new points explained, explained points)
     type Ranked = (usize, usize, Vec<(u32, f32)>);
@@ -421,10 +421,10 @@ fn choose(survey: &Survey, models: &[&PoseModel], alternatives: Vec<Fitted>, lab
     for (k, f) in alternatives.iter().enumerate() {
         let Some(m) = models.get(f.model) else { continue };
         let (e, inside) = survey.explained_and_inside(m, f.rotation(), f.position(), p);
-        if e.len() < p.min_points || !p.inside_allowed(inside, e.len()) || !p.foreground_enough(e.iter().filter(|(i, _)| called_block(*i)).count(), e.len()) {
+        if e.len() < p.min_points || !p.inside_allowed(inside, e.len()) || !p.foreground_enough(called_block(&e, foreground), e.len()) {
             continue;
         }
-        let new = e.iter().filter(|(i, _)| labels.get(*i as usize).is_some_and(|&l| l < 0) && called_block(*i)).count();
+        let new = e.iter().filter(|(i, _)| labels.get(*i as usize).is_some_and(|&l| l < 0) && is_block(*i)).count();
         ranked.push((k, new, e));
     }
     ranked.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
@@ -436,6 +436,11 @@ fn choose(survey: &Survey, models: &[&PoseModel], alternatives: Vec<Fitted>, lab
     });
     let k = chosen.map_or(0, |c| c.0);
     alternatives.into_iter().nth(k)
+}
+
+/// How many of the `explained` points the segmentation calls block points.
+fn called_block(explained: &[(u32, f32)], foreground: &[bool]) -> usize {
+    explained.iter().filter(|(i, _)| foreground.get(*i as usize).copied().unwrap_or(false)).count()
 }
 
 /// What step 2 judges a posed block by; fixed once the block is polished (the survey
@@ -504,24 +509,21 @@ fn assign(
         if e.len() < p.min_points {
             continue;
         }
-        if models.get(blocks[k].model).is_some() {
-            if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
-                let w = blocks[k].position();
-                let mbes = e.iter().filter(|(i, _)| survey.sensor.get(*i as usize) == Some(&1)).count();
-                eprintln!("refine: block {} at ({:.2}, {:.2}, {:.2}) fitness {:.2} explained {} mbes {} free {:.3} inside {} thickness {:.3}", blocks[k].id, w.x, w.y, w.z, blocks[k].fit.winner().scores.fitness, e.len(), mbes, j.free, j.inside, j.thickness);
-            }
-            let flat = j.thickness < p.min_thickness_rel;
-            if flat {
-                for &(i, _) in e {
-                    if let Some(f) = foreground.get_mut(i as usize) {
-                        *f = false;
-                    }
+        if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
+            let w = blocks[k].position();
+            let mbes = e.iter().filter(|(i, _)| survey.sensor.get(*i as usize) == Some(&1)).count();
+            eprintln!("refine: block {} at ({:.2}, {:.2}, {:.2}) fitness {:.2} explained {} mbes {} free {:.3} inside {} thickness {:.3}", blocks[k].id, w.x, w.y, w.z, blocks[k].fit.winner().scores.fitness, e.len(), mbes, j.free, j.inside, j.thickness);
+        }
+        let flat = j.thickness < p.min_thickness_rel;
+        if flat {
+            for &(i, _) in e {
+                if let Some(f) = foreground.get_mut(i as usize) {
+                    *f = false;
                 }
             }
-            let called_block = e.iter().filter(|(i, _)| foreground.get(*i as usize).copied().unwrap_or(false)).count();
-            if flat || j.free > p.max_free_space || !p.inside_allowed(j.inside, e.len()) || !p.foreground_enough(called_block, e.len()) {
-                continue;
-            }
+        }
+        if flat || j.free > p.max_free_space || !p.inside_allowed(j.inside, e.len()) || !p.foreground_enough(called_block(e, foreground), e.len()) {
+            continue;
         }
         let already = e.iter().filter(|(i, _)| taken[*i as usize]).count();
         if already as f32 > p.duplicate_share * e.len() as f32 {
