@@ -309,3 +309,42 @@ fn alternatives_hold_the_pose_and_are_deterministic() {
     let poses = |v: &[SegmentFit]| v.iter().map(|a| (a.best, a.fits.clone())).collect::<Vec<_>>();
     assert_eq!(poses(&alternatives), poses(&again));
 }
+
+/// The surface's grid answers (ICP, scores, refinement) agree with a full BVH search on the
+/// shipped meshes, near the surface (exact) and far from it (the BVH fallback), and its
+/// inside/outside calls agree with the closest triangle's normal.
+#[test]
+fn mesh_surface_grid_matches_a_full_search() {
+    use blockscan::catalog::symmetry_check::SurfaceDistance;
+    use blockscan::pose::model::Side;
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for name in ["TP4", "DL5"] {
+        let block = catalog().get(name).unwrap();
+        let surface = &model(name).surface;
+        let full = SurfaceDistance::new(&block.mesh).unwrap();
+        let r = block.diameter as f32;
+        let (mut within, mut inside) = (0, 0);
+        for _ in 0..4000 {
+            let (s, n) = block.samples[rng.random_range(0..block.samples.len())];
+            let p = s + n * rng.random_range(-0.3 * r..0.4 * r) + Vec3::new(rng.random_range(-0.02..0.02), rng.random_range(-0.02..0.02), 0.0);
+            let exact = full.distance(p) as f32;
+            assert!((surface.distance(p) - exact).abs() < 1e-5, "{name} {p}: {} vs {exact}", surface.distance(p));
+            match surface.closest(p, 0.1 * r) {
+                Some((c, normal)) => {
+                    assert!((c.distance(p) - exact).abs() < 1e-5 && exact <= 0.1 * r + 1e-5, "{name} {p}");
+                    assert!((normal.length() - 1.0).abs() < 1e-4);
+                }
+                None => assert!(exact > 0.1 * r - 1e-5, "{name} {p}: none but {exact}"),
+            }
+            match surface.side(p, 0.05) {
+                Side::Within(d) => {
+                    within += 1;
+                    assert!((d - exact).abs() < 1e-5);
+                }
+                Side::Inside => inside += 1,
+                Side::Outside => {}
+            }
+        }
+        assert!(within > 200 && inside > 200, "{name}: within {within}, inside {inside}");
+    }
+}

@@ -51,6 +51,10 @@ pub struct TrainArgs {
     /// Continue the run saved in --out (its config wins over these options).
     #[arg(long)]
     pub resume: bool,
+    /// Start from the weights of this model folder (fine-tuning; its config wins over the
+    /// architecture options).
+    #[arg(long, conflicts_with = "resume")]
+    pub init: Option<PathBuf>,
 }
 
 /// Runs `blockscan train`.
@@ -77,6 +81,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         seed: args.seed,
         val_fraction: args.val_fraction,
         max_tiles: args.max_tiles,
+        init: args.init.clone(),
     };
     let state = train(&config, &options, &args.out, args.resume, &mut |line| println!("{line}"))?;
     if let Some(last) = state.history.last() {

@@ -21,6 +21,7 @@
 //! Blocks most of whose points the segmentation calls ground are dropped in step 2 too.
 
 use crate::pose::icp::{IcpParams, refine as icp_refine};
+use crate::pose::model::Side;
 use crate::pose::{PoseModel, SegmentFit};
 use glam::{DMat3, DVec3, Vec3};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
@@ -258,12 +259,10 @@ impl<'a> Survey<'a> {
             let i = n.item as usize;
             let tol = self.tolerance(i, p);
             let x = (rt * (self.points[i].as_dvec3() - position)).as_vec3();
-            let Some((c, normal)) = model.surface.closest(x, reach) else { continue };
-            let d = c.distance(x);
-            if d <= tol {
-                out.push((i as u32, d));
-            } else if (x - c).dot(normal) < 0.0 {
-                inside += 1;
+            match model.surface.side(x, tol) {
+                Side::Within(d) => out.push((i as u32, d)),
+                Side::Inside => inside += 1,
+                Side::Outside => {}
             }
         }
         out.sort_by_key(|e| e.0);

@@ -24,6 +24,7 @@
 //! points are voting references) is drawn from the given seed.
 
 pub mod classify;
+pub mod closest_grid;
 pub mod cluster;
 pub mod icp;
 pub mod model;

@@ -6,6 +6,7 @@
 //! once per (mesh hash, parameters) and cached on disk ([`PoseModel::load_or_build`]).
 
 use super::ppf::{Quantizer, feature, planar_angle, to_x_frame};
+use super::closest_grid::{ClosestGrid, Nearest};
 use super::subsample::subsample;
 use super::{ModelParams, PoseError};
 use crate::catalog::BlockType;
@@ -60,10 +61,28 @@ pub struct PoseModel {
     pub params: ModelParams,
 }
 
-/// The block mesh as a parry shape, with its triangle normals.
+/// Band around the surface within which closest-point answers come from the grid, ×
+/// the block's diameter (ICP's widest trimming distance is 0.1 ×).
+pub const GRID_BAND_REL: f32 = 0.15;
+/// Edge of a grid cell, × the block's diameter.
+pub const GRID_CELL_REL: f32 = 1.0 / 32.0;
+
+/// The block mesh: a parry shape (rays, and points far from the surface), a grid of
+/// candidate triangles (closest points near it, [`ClosestGrid`]) and triangle normals.
 pub struct MeshSurface {
-    pub(crate) shape: parry3d::shape::TriMesh,
-    pub(crate) normals: Vec<Vec3>,
+    normals: Vec<Vec3>,
+    grid: ClosestGrid,
+}
+
+/// Where a point lies against a block's surface ([`MeshSurface::side`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Side {
+    /// Within the asked distance of the surface, at this distance.
+    Within(f32),
+    /// Farther, inside the solid.
+    Inside,
+    /// Farther, outside.
+    Outside,
 }
 
 impl MeshSurface {
@@ -72,28 +91,66 @@ impl MeshSurface {
         let no_surface = || PoseError::NoSurface { type_name: block.name.clone() };
         // SurfaceDistance validates indices the same way; reuse its check.
         SurfaceDistance::new(&block.mesh).ok_or_else(no_surface)?;
-        let shape = parry3d::shape::TriMesh::new(block.mesh.vertices.clone(), block.mesh.triangles.clone())
-            .map_err(|_| no_surface())?;
-        let normals = (0..block.mesh.triangles.len()).map(|t| block.mesh.triangle_normal(t)).collect();
-        Ok(MeshSurface { shape, normals })
+        let normals: Vec<Vec3> = (0..block.mesh.triangles.len()).map(|t| block.mesh.triangle_normal(t)).collect();
+        let d = block.diameter as f32;
+        let grid = ClosestGrid::new(&block.mesh.vertices, &block.mesh.triangles, &normals, GRID_BAND_REL * d, GRID_CELL_REL * d)
+            .ok_or_else(no_surface)?;
+        Ok(MeshSurface { normals, grid })
     }
 
     /// The closest surface point to `p` (model frame) and the normal there, if closer
     /// than `max_dist`.
     #[inline]
     pub fn closest(&self, p: Vec3, max_dist: f32) -> Option<(Vec3, Vec3)> {
-        use parry3d::query::PointQuery;
-        let proj = self.shape.project_local_point_with_max_dist(p, false, max_dist)?;
-        let n = self.normals.get(proj.subshape as usize).copied().unwrap_or(Vec3::ZERO);
-        Some((proj.point, n))
+        match self.grid.nearest(p) {
+            Nearest::Surface { point, triangle } => {
+                (point.distance_squared(p) <= max_dist * max_dist).then(|| (point, self.normal(triangle)))
+            }
+            Nearest::Far { .. } if max_dist <= self.grid.band() => None,
+            Nearest::Far { .. } => self.closest_far(p, max_dist),
+        }
     }
 
     /// Distance from `p` (model frame) to the surface.
     #[inline]
     pub fn distance(&self, p: Vec3) -> f32 {
+        match self.grid.nearest(p) {
+            Nearest::Surface { point, .. } => point.distance(p),
+            Nearest::Far { .. } => self.closest_far(p, f32::MAX).map_or(f32::INFINITY, |(c, _)| c.distance(p)),
+        }
+    }
+
+    /// Whether `p` (model frame) is within `max_dist` of the surface, and if not, on which
+    /// side (by the normal of the closest triangle).
+    #[inline]
+    pub fn side(&self, p: Vec3, max_dist: f32) -> Side {
+        let near = |c: Vec3, n: Vec3| {
+            let d = c.distance(p);
+            if d <= max_dist {
+                Side::Within(d)
+            } else if (p - c).dot(n) < 0.0 {
+                Side::Inside
+            } else {
+                Side::Outside
+            }
+        };
+        match self.grid.nearest(p) {
+            Nearest::Surface { point, triangle } => near(point, self.normal(triangle)),
+            Nearest::Far { inside } if max_dist < self.grid.band() => if inside { Side::Inside } else { Side::Outside },
+            Nearest::Far { .. } => self.closest_far(p, f32::MAX).map_or(Side::Outside, |(c, n)| near(c, n)),
+        }
+    }
+
+    #[inline]
+    fn normal(&self, triangle: u32) -> Vec3 {
+        self.normals.get(triangle as usize).copied().unwrap_or(Vec3::ZERO)
+    }
+
+    /// The full BVH search, for points beyond the grid's band.
+    fn closest_far(&self, p: Vec3, max_dist: f32) -> Option<(Vec3, Vec3)> {
         use parry3d::query::PointQuery;
-        let proj = self.shape.project_local_point(p, false);
-        p.distance(proj.point)
+        let proj = self.grid.shape().project_local_point_with_max_dist(p, false, max_dist)?;
+        Some((proj.point, self.normal(proj.subshape)))
     }
 
     /// Whether the ray from `origin` along unit `dir` hits the surface within `max_t`.
@@ -101,7 +158,7 @@ impl MeshSurface {
     pub fn ray_hits(&self, origin: Vec3, dir: Vec3, max_t: f32) -> bool {
         use parry3d::query::RayCast;
         let ray = parry3d::query::Ray::new(origin, dir);
-        self.shape.intersects_local_ray(&ray, max_t)
+        self.grid.shape().intersects_local_ray(&ray, max_t)
     }
 }
 

@@ -43,6 +43,10 @@ pub struct TrainOptions {
     pub val_fraction: f64,
     /// Use at most this many training tiles per epoch (0 = all).
     pub max_tiles: usize,
+    /// Start from this model folder's weights and config (fine-tuning) instead of a fresh
+    /// initialisation.
+    #[serde(default)]
+    pub init: Option<PathBuf>,
 }
 
 /// One epoch's figures.
@@ -212,6 +216,17 @@ pub fn thresholds(c: &SegmentConfig) -> String {
     }
 }
 
+/// The config and weights saved in a model folder, for training on `device`.
+fn load_model_dir(dir: &Path, device: &Device) -> Result<(SegmentConfig, SegmentNet)> {
+    let config_path = dir.join(CONFIG_FILE);
+    let config: SegmentConfig = serde_json::from_str(&std::fs::read_to_string(&config_path).with_context(|| format!("reading {}", config_path.display()))?)
+        .with_context(|| format!("{}: bad config", config_path.display()))?;
+    let weights = dir.join(WEIGHTS_FILE);
+    let record = burn::store::ModuleRecord::load(&weights).map_err(|e| anyhow::anyhow!("{}: {e:?}", weights.display()))?;
+    let model = SegmentNet::new(&config, device).try_load_record(record).map_err(|e| anyhow::anyhow!("{}: {e:?}", weights.display()))?;
+    Ok((config, model))
+}
+
 /// Trains (or resumes) a model in `out`; `report` gets a line per epoch.
 pub fn train(config: &SegmentConfig, options: &TrainOptions, out: &Path, resume: bool, report: &mut dyn FnMut(&str)) -> Result<TrainState> {
     if options.batch == 0 || options.epochs == 0 {
@@ -221,27 +236,28 @@ pub fn train(config: &SegmentConfig, options: &TrainOptions, out: &Path, resume:
     let device = Device::flex().autodiff();
     let plain = Device::flex();
     let (mut config, mut state, mut model) = if resume && out.join(STATE_FILE).exists() {
-        let config: SegmentConfig = serde_json::from_str(&std::fs::read_to_string(out.join(CONFIG_FILE))?)
-            .with_context(|| format!("{}: bad config", out.join(CONFIG_FILE).display()))?;
         let state: TrainState = serde_json::from_str(&std::fs::read_to_string(out.join(STATE_FILE))?)
             .with_context(|| format!("{}: bad training state", out.join(STATE_FILE).display()))?;
-        let record = burn::store::ModuleRecord::load(out.join(WEIGHTS_FILE))
-            .map_err(|e| anyhow::anyhow!("{}: {e:?}", out.join(WEIGHTS_FILE).display()))?;
-        let model = SegmentNet::new(&config, &device)
-            .try_load_record(record)
-            .map_err(|e| anyhow::anyhow!("{}: {e:?}", out.join(WEIGHTS_FILE).display()))?;
+        let (config, model) = load_model_dir(out, &device)?;
         report(&format!("resuming after epoch {}", state.history.len()));
         (config, state, model)
     } else {
-        let model = SegmentNet::new(config, &device);
+        let (config, model) = match &options.init {
+            Some(dir) => {
+                let (config, model) = load_model_dir(dir, &device)?;
+                report(&format!("starting from the weights of {}", dir.display()));
+                (config, model)
+            }
+            None => (config.clone(), SegmentNet::new(config, &device)),
+        };
         let state = TrainState {
             command: std::env::args().collect::<Vec<_>>().join(" "),
             options: options.clone(),
             tiles: (0, 0),
             history: Vec::new(),
         };
-        crate::fs::write_bytes_atomic(&out.join(CONFIG_FILE), serde_json::to_string_pretty(config)?.as_bytes())?;
-        (config.clone(), state, model)
+        crate::fs::write_bytes_atomic(&out.join(CONFIG_FILE), serde_json::to_string_pretty(&config)?.as_bytes())?;
+        (config, state, model)
     };
     let t = Instant::now();
     let (mut train_tiles, mut val_tiles, mut scenes) = (Vec::new(), Vec::new(), 0);

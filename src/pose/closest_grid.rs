@@ -1,0 +1,282 @@
+//! Exact closest points on a small triangle mesh through a uniform grid of candidate
+//! triangles.
+//!
+//! ICP, the scores and refinement ask millions of closest-point queries of the same block
+//! mesh, nearly all of them close to its surface. A BVH answers any query but walks a tree
+//! with a priority queue each time; here a grid covers the mesh's box grown by `band`, and
+//! each cell, the first time a query lands in it, lists every triangle that can be the
+//! closest one to some point of the cell. With `d` the distance from the cell's centre to
+//! the mesh and `h` half the cell's diagonal, the closest triangle of any point of the cell
+//! lies within `d + 2h` of the centre (it is within `d + h` of the point, which is within
+//! `h` of the centre); those are the cell's candidates. A cell farther than `band + h` from
+//! the surface keeps no list, only on which side of the surface it lies: every point of it
+//! is farther than `band`.
+//!
+//! Cells are filled by the mesh's BVH (parry), lazily and thread-safely, so only the part
+//! of the grid that queries reach is ever built; the result of a query does not depend on
+//! the order cells were filled in. A cell's candidates are sorted by their distance from its
+//! centre, so a query stops as soon as the rest cannot be closer. Answers within the band
+//! are exact (the closest point a full search finds; of equally close triangles, the one
+//! listed first).
+
+use glam::Vec3;
+use std::sync::OnceLock;
+
+/// What the grid knows of the surface near a point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Nearest {
+    /// The closest surface point and its triangle (exact).
+    Surface {
+        /// Closest point on the surface.
+        point: Vec3,
+        /// Index of its triangle.
+        triangle: u32,
+    },
+    /// No surface within the band; whether the point is inside the closed mesh.
+    Far {
+        /// Inside the solid (judged at the cell's centre by the closest triangle's normal).
+        inside: bool,
+    },
+}
+
+/// One grid cell, once filled.
+enum Cell {
+    Far { inside: bool },
+    /// Candidate triangles with their distance from the cell's centre, nearest first.
+    Near(Box<[(u32, f32)]>),
+}
+
+/// The grid over one mesh; see the module docs.
+pub struct ClosestGrid {
+    /// The mesh with its BVH (fills the cells; answers beyond the band).
+    shape: parry3d::shape::TriMesh,
+    triangles: Vec<[Vec3; 3]>,
+    normals: Vec<Vec3>,
+    origin: Vec3,
+    cell: f32,
+    dims: [usize; 3],
+    band: f32,
+    cells: Vec<OnceLock<Cell>>,
+}
+
+impl ClosestGrid {
+    /// The grid of the mesh (`vertices`, `triangles`, outward `normals` per triangle) with
+    /// cells of edge `cell` over its box grown by `band`. `None` for an empty mesh, indices
+    /// out of range, vertices not finite or sizes that are not positive.
+    pub fn new(vertices: &[Vec3], triangles: &[[u32; 3]], normals: &[Vec3], band: f32, cell: f32) -> Option<ClosestGrid> {
+        if triangles.is_empty() || triangles.len() != normals.len() || !(band > 0.0 && cell > 0.0) {
+            return None;
+        }
+        let mut tris = Vec::with_capacity(triangles.len());
+        for t in triangles {
+            let v = |i: u32| vertices.get(i as usize).copied().filter(|v| v.is_finite());
+            tris.push([v(t[0])?, v(t[1])?, v(t[2])?]);
+        }
+        let shape = parry3d::shape::TriMesh::new(vertices.to_vec(), triangles.to_vec()).ok()?;
+        let (lo, hi) = tris.iter().flatten().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), v| (lo.min(*v), hi.max(*v)));
+        let origin = lo - Vec3::splat(band + cell);
+        let span = (hi - lo) + Vec3::splat(2.0 * (band + cell));
+        let dims = [0, 1, 2].map(|a| ((span[a] / cell).ceil() as usize).max(1));
+        let count = dims[0].checked_mul(dims[1])?.checked_mul(dims[2])?;
+        if count > 1 << 24 {
+            return None;
+        }
+        let cells = (0..count).map(|_| OnceLock::new()).collect();
+        Some(ClosestGrid { shape, triangles: tris, normals: normals.to_vec(), origin, cell, dims, band, cells })
+    }
+
+    /// Distance within which answers are exact (m).
+    pub fn band(&self) -> f32 {
+        self.band
+    }
+
+    /// The mesh as a parry shape (ray casts, full searches).
+    pub fn shape(&self) -> &parry3d::shape::TriMesh {
+        &self.shape
+    }
+
+    /// The closest surface point to `p`, or [`Nearest::Far`] when the surface is farther
+    /// than the band (also for points outside the grid or not finite).
+    #[inline]
+    pub fn nearest(&self, p: Vec3) -> Nearest {
+        let g = (p - self.origin) / self.cell;
+        let inside_grid = (0..3).all(|a| g[a] >= 0.0 && g[a] < self.dims[a] as f32);
+        if !inside_grid {
+            return Nearest::Far { inside: false };
+        }
+        let (i, j, k) = (g.x as usize, g.y as usize, g.z as usize);
+        let idx = (k * self.dims[1] + j) * self.dims[0] + i;
+        let Some(slot) = self.cells.get(idx) else { return Nearest::Far { inside: false } };
+        match slot.get_or_init(|| self.fill(i, j, k)) {
+            Cell::Far { inside } => Nearest::Far { inside: *inside },
+            Cell::Near(list) => {
+                // A candidate at distance `dc` from the centre is at least `dc - r` from `p`.
+                let r = p.distance(self.centre(i, j, k));
+                let mut best = (f32::INFINITY, Vec3::ZERO, 0u32);
+                for &(t, dc) in list.iter() {
+                    if dc - r >= best.0 {
+                        break;
+                    }
+                    let [a, b, c] = self.triangles[t as usize];
+                    let q = closest_on_triangle(p, a, b, c);
+                    let d = q.distance(p);
+                    if d < best.0 {
+                        best = (d, q, t);
+                    }
+                }
+                if best.0.is_finite() { Nearest::Surface { point: best.1, triangle: best.2 } } else { Nearest::Far { inside: false } }
+            }
+        }
+    }
+
+    fn centre(&self, i: usize, j: usize, k: usize) -> Vec3 {
+        self.origin + (Vec3::new(i as f32, j as f32, k as f32) + 0.5) * self.cell
+    }
+
+    /// The candidate list (or side) of cell (i, j, k).
+    fn fill(&self, i: usize, j: usize, k: usize) -> Cell {
+        use parry3d::query::PointQuery;
+        let centre = self.centre(i, j, k);
+        let half_diagonal = 0.5 * self.cell * 3f32.sqrt();
+        let proj = self.shape.project_local_point(centre, false);
+        let d = proj.point.distance(centre);
+        if !d.is_finite() || d > self.band + half_diagonal {
+            let n = self.normals.get(proj.subshape as usize).copied().unwrap_or(Vec3::ZERO);
+            return Cell::Far { inside: (centre - proj.point).dot(n) < 0.0 };
+        }
+        let reach = d + 2.0 * half_diagonal;
+        let query = parry3d::bounding_volume::Aabb::new(centre - Vec3::splat(reach), centre + Vec3::splat(reach));
+        let mut list: Vec<(u32, f32)> = self
+            .shape
+            .bvh()
+            .intersect_aabb(&query)
+            .filter_map(|t| {
+                let [a, b, c] = *self.triangles.get(t as usize)?;
+                let dc = closest_on_triangle(centre, a, b, c).distance(centre);
+                (dc <= reach).then_some((t, dc))
+            })
+            .collect();
+        list.sort_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)));
+        Cell::Near(list.into_boxed_slice())
+    }
+}
+
+/// The point of triangle (a, b, c) closest to `p`, by the Voronoi regions of its
+/// vertices, edges and face (Ericson, Real-Time Collision Detection, §5.1.5).
+#[inline]
+pub fn closest_on_triangle(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
+    let ab = b - a;
+    let ac = c - a;
+    let ap = p - a;
+    let d1 = ab.dot(ap);
+    let d2 = ac.dot(ap);
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let d3 = ab.dot(bp);
+    let d4 = ac.dot(bp);
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        return a + ab * v;
+    }
+    let cp = p - c;
+    let d5 = ab.dot(cp);
+    let d6 = ac.dot(cp);
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        return a + ac * w;
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return b + (c - b) * w;
+    }
+    let denom = va + vb + vc;
+    if denom.abs() <= f32::MIN_POSITIVE {
+        // Degenerate (zero-area) triangle: the nearest of its vertices.
+        return [a, b, c].into_iter().fold(a, |m, v| if v.distance_squared(p) < m.distance_squared(p) { v } else { m });
+    }
+    let v = vb / denom;
+    let w = vc / denom;
+    a + ab * v + ac * w
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// A closed unit cube (12 triangles, outward normals).
+    fn cube() -> (Vec<Vec3>, Vec<[u32; 3]>, Vec<Vec3>) {
+        let v: Vec<Vec3> = (0..8).map(|i| Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32)).collect();
+        let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
+        let mut t = Vec::new();
+        for q in quads {
+            t.push([q[0], q[1], q[2]]);
+            t.push([q[0], q[2], q[3]]);
+        }
+        let n = t.iter().map(|t: &[u32; 3]| (v[t[1] as usize] - v[t[0] as usize]).cross(v[t[2] as usize] - v[t[0] as usize]).normalize()).collect();
+        (v, t, n)
+    }
+
+    fn brute(p: Vec3, v: &[Vec3], t: &[[u32; 3]]) -> f32 {
+        t.iter().map(|t| closest_on_triangle(p, v[t[0] as usize], v[t[1] as usize], v[t[2] as usize]).distance(p)).fold(f32::INFINITY, f32::min)
+    }
+
+    #[test]
+    fn grid_answers_match_a_full_scan() {
+        let (v, t, n) = cube();
+        let grid = ClosestGrid::new(&v, &t, &n, 0.3, 0.07).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut near = 0;
+        for _ in 0..5000 {
+            let p = Vec3::new(rng.random_range(-0.6..1.6), rng.random_range(-0.6..1.6), rng.random_range(-0.6..1.6));
+            let exact = brute(p, &v, &t);
+            match grid.nearest(p) {
+                Nearest::Surface { point, .. } => {
+                    near += 1;
+                    assert!((point.distance(p) - exact).abs() < 1e-5, "{p}: {} vs {exact}", point.distance(p));
+                }
+                Nearest::Far { inside } => {
+                    assert!(exact > 0.3, "{p}: far but {exact} from the surface");
+                    let really_inside = p.cmpge(Vec3::ZERO).all() && p.cmple(Vec3::ONE).all();
+                    assert_eq!(inside, really_inside, "{p}");
+                }
+            }
+        }
+        assert!(near > 1000, "{near}");
+    }
+
+    #[test]
+    fn triangle_regions() {
+        let (a, b, c) = (Vec3::ZERO, Vec3::X, Vec3::Y);
+        let near = |p: Vec3, want: Vec3| assert!(closest_on_triangle(p, a, b, c).distance(want) < 1e-6, "{p}");
+        near(Vec3::new(0.2, 0.2, 1.0), Vec3::new(0.2, 0.2, 0.0));
+        near(Vec3::new(-1.0, -1.0, 0.0), a);
+        near(Vec3::new(2.0, -0.1, 0.0), b);
+        near(Vec3::new(-0.1, 3.0, 0.5), c);
+        near(Vec3::new(0.5, -1.0, 0.3), Vec3::new(0.5, 0.0, 0.0));
+        near(Vec3::new(-1.0, 0.4, 0.0), Vec3::new(0.0, 0.4, 0.0));
+        near(Vec3::new(1.0, 1.0, 0.0), Vec3::new(0.5, 0.5, 0.0));
+        assert_eq!(closest_on_triangle(Vec3::ONE, a, a, a), a);
+    }
+
+    #[test]
+    fn outside_and_non_finite_points_are_far() {
+        let (v, t, n) = cube();
+        let grid = ClosestGrid::new(&v, &t, &n, 0.2, 0.1).unwrap();
+        assert_eq!(grid.nearest(Vec3::splat(5.0)), Nearest::Far { inside: false });
+        assert_eq!(grid.nearest(Vec3::splat(f32::NAN)), Nearest::Far { inside: false });
+        assert!(ClosestGrid::new(&v, &[], &[], 0.2, 0.1).is_none());
+        assert!(ClosestGrid::new(&v, &[[0, 1, 99]], &[Vec3::Z], 0.2, 0.1).is_none());
+    }
+}
