@@ -90,6 +90,12 @@ impl ClosestGrid {
         self.band
     }
 
+    /// The outward unit normal of `triangle` (zero for an index out of range).
+    #[inline]
+    pub fn normal(&self, triangle: u32) -> Vec3 {
+        self.normals.get(triangle as usize).copied().unwrap_or(Vec3::ZERO)
+    }
+
     /// The mesh as a parry shape (ray casts, full searches).
     pub fn shape(&self) -> &parry3d::shape::TriMesh {
         &self.shape
@@ -141,8 +147,7 @@ impl ClosestGrid {
         let proj = self.shape.project_local_point(centre, false);
         let d = proj.point.distance(centre);
         if !d.is_finite() || d > self.band + half_diagonal {
-            let n = self.normals.get(proj.subshape as usize).copied().unwrap_or(Vec3::ZERO);
-            return Cell::Far { inside: (centre - proj.point).dot(n) < 0.0 };
+            return Cell::Far { inside: (centre - proj.point).dot(self.normal(proj.subshape)) < 0.0 };
         }
         let reach = d + 2.0 * half_diagonal;
         let query = parry3d::bounding_volume::Aabb::new(centre - Vec3::splat(reach), centre + Vec3::splat(reach));

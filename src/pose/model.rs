@@ -10,7 +10,6 @@ use super::closest_grid::{ClosestGrid, Nearest};
 use super::subsample::subsample;
 use super::{ModelParams, PoseError};
 use crate::catalog::BlockType;
-use crate::catalog::symmetry_check::SurfaceDistance;
 use crate::geom::SymmetryGroup;
 use glam::Vec3;
 use std::path::{Path, PathBuf};
@@ -67,10 +66,9 @@ pub const GRID_BAND_REL: f32 = 0.15;
 /// Edge of a grid cell, × the block's diameter.
 pub const GRID_CELL_REL: f32 = 1.0 / 32.0;
 
-/// The block mesh: a parry shape (rays, and points far from the surface), a grid of
-/// candidate triangles (closest points near it, [`ClosestGrid`]) and triangle normals.
+/// The block mesh as a [`ClosestGrid`]: candidate triangles for closest points near the
+/// surface, parry's shape for rays and points far from it, triangle normals.
 pub struct MeshSurface {
-    normals: Vec<Vec3>,
     grid: ClosestGrid,
 }
 
@@ -89,13 +87,12 @@ impl MeshSurface {
     /// The surface of a block type; errors when the mesh has no valid triangles.
     pub fn new(block: &BlockType) -> Result<MeshSurface, PoseError> {
         let no_surface = || PoseError::NoSurface { type_name: block.name.clone() };
-        // SurfaceDistance validates indices the same way; reuse its check.
-        SurfaceDistance::new(&block.mesh).ok_or_else(no_surface)?;
+        // The grid checks the indices and vertices (None for an unusable mesh).
         let normals: Vec<Vec3> = (0..block.mesh.triangles.len()).map(|t| block.mesh.triangle_normal(t)).collect();
         let d = block.diameter as f32;
         let grid = ClosestGrid::new(&block.mesh.vertices, &block.mesh.triangles, &normals, GRID_BAND_REL * d, GRID_CELL_REL * d)
             .ok_or_else(no_surface)?;
-        Ok(MeshSurface { normals, grid })
+        Ok(MeshSurface { grid })
     }
 
     /// The closest surface point to `p` (model frame) and the normal there, if closer
@@ -143,7 +140,7 @@ impl MeshSurface {
 
     #[inline]
     fn normal(&self, triangle: u32) -> Vec3 {
-        self.normals.get(triangle as usize).copied().unwrap_or(Vec3::ZERO)
+        self.grid.normal(triangle)
     }
 
     /// The full BVH search, for points beyond the grid's band.

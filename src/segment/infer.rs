@@ -67,21 +67,27 @@ struct TileRun {
 /// Minimum points of a kept instance.
 pub const MIN_INSTANCE_POINTS: usize = 30;
 
+/// The config and weights saved in a model folder (`train`'s output), on `device`.
+pub fn load_model_dir(dir: &Path, device: &Device) -> Result<(SegmentConfig, SegmentNet)> {
+    let cfg_path = dir.join(CONFIG_FILE);
+    let text = std::fs::read_to_string(&cfg_path).with_context(|| format!("reading {}", cfg_path.display()))?;
+    let config: SegmentConfig = serde_json::from_str(&text).with_context(|| format!("{}: not a model config", cfg_path.display()))?;
+    let weights = dir.join(WEIGHTS_FILE);
+    if !weights.exists() {
+        bail!("{}: no weights (train a model with `blockscan train`)", weights.display());
+    }
+    let record = burn::store::ModuleRecord::load(&weights).map_err(|e| anyhow::anyhow!("{}: {e:?}", weights.display()))?;
+    let model = SegmentNet::new(&config, device)
+        .try_load_record(record)
+        .map_err(|e| anyhow::anyhow!("{}: weights do not fit the config: {e:?}", weights.display()))?;
+    Ok((config, model))
+}
+
 impl Segmenter {
     /// Loads `config.json` and `model.bpk` from a model folder.
     pub fn load(dir: &Path) -> Result<Segmenter> {
-        let cfg_path = dir.join(CONFIG_FILE);
-        let text = std::fs::read_to_string(&cfg_path).with_context(|| format!("reading {}", cfg_path.display()))?;
-        let config: SegmentConfig = serde_json::from_str(&text).with_context(|| format!("{}: not a model config", cfg_path.display()))?;
-        let weights = dir.join(WEIGHTS_FILE);
-        if !weights.exists() {
-            bail!("{}: no weights (train a model with `blockscan train`)", weights.display());
-        }
         let device = Device::flex();
-        let record = burn::store::ModuleRecord::load(&weights).map_err(|e| anyhow::anyhow!("{}: {e:?}", weights.display()))?;
-        let model = SegmentNet::new(&config, &device)
-            .try_load_record(record)
-            .map_err(|e| anyhow::anyhow!("{}: weights do not fit the config: {e:?}", weights.display()))?;
+        let (config, model) = load_model_dir(dir, &device)?;
         Ok(Segmenter { config, model, device })
     }
 

@@ -6,6 +6,7 @@ use super::SegmentConfig;
 use super::cluster::{TileOutputs, instances, match_instances};
 use super::Clustering;
 use super::dataset::{TrainTile, load_set};
+use super::infer::load_model_dir;
 use super::loss::{batch_targets, losses};
 use super::model::{Graphs, SegmentNet};
 use anyhow::{Context, Result, bail};
@@ -214,17 +215,6 @@ pub fn thresholds(c: &SegmentConfig) -> String {
         Clustering::Offset => format!("offset voting: density ≥ {}, NMS {} H, join {} H", c.vote_min_density, c.vote_nms_h, c.vote_join_h),
         Clustering::Embedding => format!("centre score > {}, NMS {} H", c.centre_threshold, c.nms_radius_h),
     }
-}
-
-/// The config and weights saved in a model folder, for training on `device`.
-fn load_model_dir(dir: &Path, device: &Device) -> Result<(SegmentConfig, SegmentNet)> {
-    let config_path = dir.join(CONFIG_FILE);
-    let config: SegmentConfig = serde_json::from_str(&std::fs::read_to_string(&config_path).with_context(|| format!("reading {}", config_path.display()))?)
-        .with_context(|| format!("{}: bad config", config_path.display()))?;
-    let weights = dir.join(WEIGHTS_FILE);
-    let record = burn::store::ModuleRecord::load(&weights).map_err(|e| anyhow::anyhow!("{}: {e:?}", weights.display()))?;
-    let model = SegmentNet::new(&config, device).try_load_record(record).map_err(|e| anyhow::anyhow!("{}: {e:?}", weights.display()))?;
-    Ok((config, model))
 }
 
 /// Trains (or resumes) a model in `out`; `report` gets a line per epoch.
