@@ -141,3 +141,41 @@ fn the_survey_picks_among_a_balls_alternatives() {
     let (alone, _) = refine(&survey, &models, blocks, &segments, &foreground, &RefineParams::default(), &wrong_only);
     assert_eq!(alone.len(), 1, "wrong poses were kept: {:?}", alone.iter().map(|f| f.fit.winner().position).collect::<Vec<_>>());
 }
+
+/// A block seen by only about a hundred points (a sparse MBES swath) and found by no
+/// segment is fitted from its leftovers: a ball needs [`RefineParams::min_ball_points`]
+/// unexplained points, not twice a block's minimum.
+#[test]
+fn a_sparsely_seen_block_is_fitted_from_its_leftovers() {
+    let catalog = Catalog::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/blocks/catalog.toml")).unwrap();
+    // Both types, as in a survey: a ball's radius is half the largest block's diameter.
+    let tp4 = PoseModel::build(catalog.get("TP4").unwrap(), &ModelParams::default()).unwrap();
+    let tp8 = PoseModel::build(catalog.get("TP8").unwrap(), &ModelParams::default()).unwrap();
+    let models = [&tp4, &tp8];
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let placed = [Placed { block: catalog.get("TP4").unwrap(), rotation: random_rotation(&mut rng), position: DVec3::new(1.0, 2.0, 0.0) }];
+    let sparse = SensorSim { density_per_m2: SPARSE_DENSITY, noise_m: 0.01, view: DVec3::Z };
+    let (points, _) = simulate(&placed, &sparse, 5).unwrap();
+    assert!((80..120).contains(&points.len()), "{} points: the premise is a block below 2 × min_points", points.len());
+    let sensor = vec![0; points.len()];
+    let survey = Survey::new(&points, &sensor).unwrap();
+    let segments = vec![-1; points.len()];
+    let foreground = vec![true; points.len()];
+    let params = FitParams::default();
+    let refit = |idx: &[u32], id: i32| {
+        let pts: Vec<Vec3> = idx.iter().map(|&i| points[i as usize]).collect();
+        let fit = fit_segment(&pts, None, &models, &params, id as u64).ok();
+        fit.map(|fit| Fitted { id, model: models.iter().position(|m| m.type_name == fit.winner().type_name).unwrap_or(0), fit }).into_iter().collect::<Vec<_>>()
+    };
+    let (found, _) = refine(&survey, &models, Vec::new(), &segments, &foreground, &RefineParams::default(), &refit);
+    assert_eq!(found.len(), 1, "blocks found: {:?}", found.iter().map(|f| f.fit.winner().position).collect::<Vec<_>>());
+    let w = found[0].fit.winner();
+    assert!(w.type_name == "TP4" && w.position.distance(placed[0].position) < 0.05, "found a {} at {:?}", w.type_name, w.position);
+    // With the old bar of twice the minimum the block stays missed.
+    let strict = RefineParams { min_ball_points: 2 * RefineParams::default().min_points, ..RefineParams::default() };
+    let (none, _) = refine(&survey, &models, Vec::new(), &segments, &foreground, &strict, &refit);
+    assert!(none.is_empty());
+}
+
+/// Points per m² of plan that show one TP4 with about a hundred points.
+const SPARSE_DENSITY: f64 = 25.0;

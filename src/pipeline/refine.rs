@@ -14,7 +14,9 @@
 //! 3. Every point goes to the accepted block whose surface is nearest, within tolerance.
 //! 4. Each piece of a segment left unexplained (per plan cell of half the largest block
 //!    diameter) seeds a ball of that radius of unexplained points, fitted once — a second block hidden in a merged segment, or
-//!    a block cut into fragments — and steps 1–3 repeat; twice. The ball's fit offers
+//!    a block cut into fragments — and steps 1–3 repeat ([`RefineParams::leftover_rounds`] times:
+//!    each round's balls can only take what the last round left, so a ball holding two
+//!    blocks' points gives up the second one to the next round). The ball's fit offers
 //!    several poses per type and the survey picks one ([`choose`]): a ball often holds only
 //!    part of a block, which poses that put the rest of it elsewhere fit as well.
 //!
@@ -77,6 +79,12 @@ pub struct RefineParams {
     pub component_link_m: f32,
     /// Rounds of fitting leftovers (step 4).
     pub leftover_rounds: usize,
+    /// A ball of step 4 with fewer unexplained foreground points is not fitted (an MBES
+    /// block often shows only 80–150 soundings).
+    pub min_ball_points: usize,
+    /// Pieces of unexplained points (per component and plan cell) with fewer points seed no
+    /// ball (a sparsely seen block spreads over several cells).
+    pub min_piece_points: usize,
     /// A block with more than this share of its surface in observed free space is wrong.
     pub max_free_space: f32,
     /// A block whose explained points lie this close to one plane (RMS distance, × the
@@ -113,7 +121,7 @@ impl RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 2, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, max_free_space: 0.1, min_thickness_rel: 0.03, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5 }
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, max_free_space: 0.1, min_thickness_rel: 0.03, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5 }
     }
 }
 
@@ -633,7 +641,7 @@ pub fn refine(
             let key = (g, (q.x / reach.max(0.1)).floor() as i32, (q.y / reach.max(0.1)).floor() as i32);
             pieces.entry(key).or_default().push(i as u32);
         }
-        let mut pieces: Vec<Vec<u32>> = pieces.into_values().filter(|v| v.len() >= p.min_points / 2).collect();
+        let mut pieces: Vec<Vec<u32>> = pieces.into_values().filter(|v| v.len() >= p.min_piece_points).collect();
         pieces.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
         let mut used = vec![false; survey.points.len()];
         let mut balls: Vec<Vec<u32>> = Vec::new();
@@ -648,7 +656,7 @@ pub fn refine(
                 .map(|n| n.item)
                 .filter(|&i| labels[i as usize] < 0 && foreground.get(i as usize).copied().unwrap_or(false) && !used[i as usize])
                 .collect();
-            if ball.len() < 2 * p.min_points {
+            if ball.len() < p.min_ball_points {
                 continue;
             }
             for &i in &ball {
