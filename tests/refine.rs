@@ -13,11 +13,26 @@ use std::path::Path;
 
 const UAV: SensorSim = SensorSim { density_per_m2: 500.0, noise_m: 0.015, view: DVec3::Z };
 
+/// The shipped block catalog.
+fn shipped_catalog() -> Catalog {
+    Catalog::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/blocks/catalog.toml")).unwrap()
+}
+
+/// Refinement's `refit`: PPF + ICP on the given survey points, the winner's model index
+/// looked up by type.
+fn refit_on<'a>(points: &'a [Vec3], models: &'a [&'a PoseModel], params: &'a FitParams) -> impl Fn(&[u32], i32) -> Vec<Fitted> + Sync + 'a {
+    move |idx: &[u32], id: i32| {
+        let pts: Vec<Vec3> = idx.iter().map(|&i| points[i as usize]).collect();
+        let fit = fit_segment(&pts, None, models, params, id as u64).ok();
+        fit.map(|fit| Fitted { id, model: models.iter().position(|m| m.type_name == fit.winner().type_name).unwrap_or(0), fit }).into_iter().collect()
+    }
+}
+
 /// Four TP4 in a row, their bounding spheres touching (one region holds them all), seen
 /// by the UAV: the model, the points with their truth block, the blocks' positions and
 /// the spacing of the row.
 fn four_in_a_row() -> (PoseModel, Vec<Vec3>, Vec<i32>, Vec<DVec3>, f64) {
-    let catalog = Catalog::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/blocks/catalog.toml")).unwrap();
+    let catalog = shipped_catalog();
     let tp4 = catalog.get("TP4").unwrap();
     let model = PoseModel::build(tp4, &ModelParams::default()).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(7);
@@ -41,10 +56,7 @@ fn refinement_recovers_blocks_of_a_merged_segment() {
     let params = FitParams::default();
     let fit = fit_segment(&first, None, &models, &params, 1).unwrap();
     let blocks = vec![Fitted { id: 1, model: 0, fit }];
-    let refit = |idx: &[u32], id: i32| {
-        let pts: Vec<Vec3> = idx.iter().map(|&i| points[i as usize]).collect();
-        fit_segment(&pts, None, &models, &params, id as u64).ok().map(|fit| Fitted { id, model: 0, fit }).into_iter().collect::<Vec<_>>()
-    };
+    let refit = refit_on(&points, &models, &params);
     let (found, labels) = refine(&survey, &models, blocks, &segments, &foreground, &RefineParams::default(), &refit);
     assert_eq!(found.len(), 4, "blocks found: {:?}", found.iter().map(|f| f.fit.winner().position).collect::<Vec<_>>());
     for p in &positions {
@@ -78,7 +90,7 @@ fn refinement_recovers_blocks_of_a_merged_segment() {
 /// through; where the survey is MBES (oblique beams reach under overhangs) nothing is said.
 #[test]
 fn free_space_is_observed_by_uav_not_by_mbes() {
-    let catalog = Catalog::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/blocks/catalog.toml")).unwrap();
+    let catalog = shipped_catalog();
     let model = PoseModel::build(catalog.get("TP4").unwrap(), &ModelParams::default()).unwrap();
     // A flat patch 4 m × 4 m at z = 0, 5 cm spacing.
     let points: Vec<Vec3> = (0..80).flat_map(|i| (0..80).map(move |j| Vec3::new(i as f32 * 0.05 - 2.0, j as f32 * 0.05 - 2.0, 0.0))).collect();
@@ -147,7 +159,7 @@ fn the_survey_picks_among_a_balls_alternatives() {
 /// unexplained points, not twice a block's minimum.
 #[test]
 fn a_sparsely_seen_block_is_fitted_from_its_leftovers() {
-    let catalog = Catalog::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/blocks/catalog.toml")).unwrap();
+    let catalog = shipped_catalog();
     // Both types, as in a survey: a ball's radius is half the largest block's diameter.
     let tp4 = PoseModel::build(catalog.get("TP4").unwrap(), &ModelParams::default()).unwrap();
     let tp8 = PoseModel::build(catalog.get("TP8").unwrap(), &ModelParams::default()).unwrap();
@@ -162,11 +174,7 @@ fn a_sparsely_seen_block_is_fitted_from_its_leftovers() {
     let segments = vec![-1; points.len()];
     let foreground = vec![true; points.len()];
     let params = FitParams::default();
-    let refit = |idx: &[u32], id: i32| {
-        let pts: Vec<Vec3> = idx.iter().map(|&i| points[i as usize]).collect();
-        let fit = fit_segment(&pts, None, &models, &params, id as u64).ok();
-        fit.map(|fit| Fitted { id, model: models.iter().position(|m| m.type_name == fit.winner().type_name).unwrap_or(0), fit }).into_iter().collect::<Vec<_>>()
-    };
+    let refit = refit_on(&points, &models, &params);
     let (found, _) = refine(&survey, &models, Vec::new(), &segments, &foreground, &RefineParams::default(), &refit);
     assert_eq!(found.len(), 1, "blocks found: {:?}", found.iter().map(|f| f.fit.winner().position).collect::<Vec<_>>());
     let w = found[0].fit.winner();
