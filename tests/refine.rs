@@ -187,3 +187,21 @@ fn a_sparsely_seen_block_is_fitted_from_its_leftovers() {
 
 /// Points per m² of plan that show one TP4 with about a hundred points.
 const SPARSE_DENSITY: f64 = 25.0;
+
+/// Ground: a fit whose explained points lie nearly on one plane is ground (seabed or
+/// underlayer fitted by part of a block's surface); a flattish one is ground too when the
+/// segmentation calls much of it ground, and a thick one never is.
+#[test]
+fn flattish_fits_on_points_called_ground_are_ground() {
+    let p = RefineParams::default();
+    // Thinner than the bar for every fit: ground whatever the segmentation says.
+    assert!(p.ground_like(0.5 * p.min_thickness_rel, 100, 100));
+    // Flattish: a block when the segmentation calls (nearly) all of it block points,
+    // ground when it calls a third of it ground.
+    let flattish = 0.5 * (p.min_thickness_rel + p.ground_thickness_rel);
+    assert!(!p.ground_like(flattish, 100, 100));
+    assert!(p.ground_like(flattish, 66, 100));
+    // A block showing its full thickness is never ground by this test (the foreground
+    // share has its own bar, [`RefineParams::min_foreground_share`]).
+    assert!(!p.ground_like(2.0 * p.ground_thickness_rel, 66, 100));
+}

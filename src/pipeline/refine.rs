@@ -20,7 +20,9 @@
 //!    several poses per type and the survey picks one ([`choose`]): a ball often holds only
 //!    part of a block, which poses that put the rest of it elsewhere fit as well.
 //!
-//! Blocks most of whose points the segmentation calls ground are dropped in step 2 too.
+//! Blocks most of whose points the segmentation calls ground are dropped in step 2 too, and
+//! so are flat ones (ground fitted by part of a block's surface), the more readily the more
+//! of their points the segmentation calls ground ([`RefineParams::ground_like`]).
 
 use crate::pose::icp::{IcpParams, refine as icp_refine};
 use crate::pose::model::Side;
@@ -92,6 +94,14 @@ pub struct RefineParams {
     /// block's surface (armour units show no large flat face; the thinnest right block
     /// on the held-out scenes was 3.7 % of its diameter, ground fits 1–3 %).
     pub min_thickness_rel: f32,
+    /// A block thinner than this (× its diameter) is ground too when the segmentation
+    /// calls fewer than [`Self::ground_foreground_share`] of its explained points block
+    /// points: a fit on rough seabed or underlayer is flattish and partly ground, while
+    /// right blocks with that much ground among their points were all thicker (6.8 % and
+    /// up on the development scenes).
+    pub ground_thickness_rel: f32,
+    /// … see [`Self::ground_thickness_rel`].
+    pub ground_foreground_share: f32,
     /// Height above the observed top surface that counts as free space (m), where the
     /// top is a UAV point.
     pub free_space_margin_m: f32,
@@ -112,6 +122,13 @@ impl RefineParams {
         inside as f32 <= (self.max_inside_share * explained as f32).max(3.0)
     }
 
+    /// Whether a block whose explained points have `thickness_rel` (× its diameter) and of
+    /// which the segmentation calls `called_block` of `explained` block points is ground
+    /// ([`Self::min_thickness_rel`], [`Self::ground_thickness_rel`]).
+    pub fn ground_like(&self, thickness_rel: f32, called_block: usize, explained: usize) -> bool {
+        thickness_rel < self.min_thickness_rel || (thickness_rel < self.ground_thickness_rel && (called_block as f32) < self.ground_foreground_share * explained as f32)
+    }
+
     /// Whether enough of a block's `explained` points are ones the segmentation calls block
     /// points (`called_block`, at least [`Self::min_foreground_share`]).
     pub fn foreground_enough(&self, called_block: usize, explained: usize) -> bool {
@@ -121,7 +138,7 @@ impl RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, max_free_space: 0.1, min_thickness_rel: 0.03, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5 }
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5 }
     }
 }
 
@@ -438,7 +455,7 @@ fn choose(survey: &Survey, models: &[&PoseModel], alternatives: Vec<Fitted>, lab
     let chosen = ranked.into_iter().find(|(k, _, e)| {
         let f = &alternatives[*k];
         models.get(f.model).is_some_and(|m| {
-            thickness(e.iter().map(|&(i, _)| survey.points[i as usize])) >= p.min_thickness_rel * m.diameter && survey.free_space_share(m, f.rotation(), f.position(), p) <= p.max_free_space
+            !p.ground_like(thickness(e.iter().map(|&(i, _)| survey.points[i as usize])) / m.diameter, called_block(e, foreground), e.len()) && survey.free_space_share(m, f.rotation(), f.position(), p) <= p.max_free_space
         })
     });
     let k = chosen.map_or(0, |c| c.0);
@@ -519,17 +536,17 @@ fn assign(
         if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
             let w = blocks[k].position();
             let mbes = e.iter().filter(|(i, _)| survey.sensor.get(*i as usize) == Some(&1)).count();
-            eprintln!("refine: block {} at ({:.2}, {:.2}, {:.2}) fitness {:.2} explained {} mbes {} free {:.3} inside {} thickness {:.3}", blocks[k].id, w.x, w.y, w.z, blocks[k].fit.winner().scores.fitness, e.len(), mbes, j.free, j.inside, j.thickness);
+            eprintln!("refine: block {} at ({:.2}, {:.2}, {:.2}) fitness {:.2} explained {} mbes {} free {:.3} inside {} thickness {:.3} foreground {}", blocks[k].id, w.x, w.y, w.z, blocks[k].fit.winner().scores.fitness, e.len(), mbes, j.free, j.inside, j.thickness, called_block(e, foreground));
         }
-        let flat = j.thickness < p.min_thickness_rel;
-        if flat {
+        let ground = p.ground_like(j.thickness, called_block(e, foreground), e.len());
+        if ground {
             for &(i, _) in e {
                 if let Some(f) = foreground.get_mut(i as usize) {
                     *f = false;
                 }
             }
         }
-        if flat || j.free > p.max_free_space || !p.inside_allowed(j.inside, e.len()) || !p.foreground_enough(called_block(e, foreground), e.len()) {
+        if ground || j.free > p.max_free_space || !p.inside_allowed(j.inside, e.len()) || !p.foreground_enough(called_block(e, foreground), e.len()) {
             continue;
         }
         let already = e.iter().filter(|(i, _)| taken[*i as usize]).count();
