@@ -238,17 +238,18 @@ fn the_pipeline_starts_from_the_menu_shows_progress_and_cancels_cleanly() {
     h.harness.get_by_label("Pipeline").click();
     h.settle().unwrap();
     h.harness.get_by_label("Run pipeline").click();
+    // Frames are drawn until one shows the stage (the job runs on its own thread, so the
+    // stage read between two frames may not be drawn yet).
     let start = std::time::Instant::now();
     loop {
         h.harness.step();
-        let stage = h.app().job_progress().map(|(_, p, _)| p.stage.clone());
-        if stage.as_deref() == Some("segment blocks") {
+        if h.harness.query_by_label_contains("run pipeline: segment blocks").is_some() {
             break;
         }
-        assert!(start.elapsed().as_secs() < 60, "the run never reached segmentation (stage {stage:?})");
+        let stage = h.app().job_progress().map(|(_, p, _)| p.stage.clone());
+        assert!(start.elapsed().as_secs() < 60, "the progress bar never showed segmentation (stage {stage:?})");
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
-    assert!(h.harness.query_by_label_contains("run pipeline: segment blocks").is_some(), "progress bar shows the stage");
     h.harness.get_by_label("Cancel").click();
     h.settle().unwrap();
     let log: Vec<String> = h.app().session.log.iter().map(|l| l.text.clone()).collect();
