@@ -533,12 +533,13 @@ fn assign(
         if e.len() < p.min_points {
             continue;
         }
+        let called = called_block(e, foreground);
         if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
             let w = blocks[k].position();
             let mbes = e.iter().filter(|(i, _)| survey.sensor.get(*i as usize) == Some(&1)).count();
-            eprintln!("refine: block {} at ({:.2}, {:.2}, {:.2}) fitness {:.2} explained {} mbes {} free {:.3} inside {} thickness {:.3} foreground {}", blocks[k].id, w.x, w.y, w.z, blocks[k].fit.winner().scores.fitness, e.len(), mbes, j.free, j.inside, j.thickness, called_block(e, foreground));
+            eprintln!("refine: block {} at ({:.2}, {:.2}, {:.2}) fitness {:.2} explained {} mbes {} free {:.3} inside {} thickness {:.3} foreground {}", blocks[k].id, w.x, w.y, w.z, blocks[k].fit.winner().scores.fitness, e.len(), mbes, j.free, j.inside, j.thickness, called);
         }
-        let ground = p.ground_like(j.thickness, called_block(e, foreground), e.len());
+        let ground = p.ground_like(j.thickness, called, e.len());
         if ground {
             for &(i, _) in e {
                 if let Some(f) = foreground.get_mut(i as usize) {
@@ -546,7 +547,7 @@ fn assign(
                 }
             }
         }
-        if ground || j.free > p.max_free_space || !p.inside_allowed(j.inside, e.len()) || !p.foreground_enough(called_block(e, foreground), e.len()) {
+        if ground || j.free > p.max_free_space || !p.inside_allowed(j.inside, e.len()) || !p.foreground_enough(called, e.len()) {
             continue;
         }
         let already = e.iter().filter(|(i, _)| taken[*i as usize]).count();
