@@ -3,7 +3,7 @@
 //! lies on, and drops a fit sunk into the ground.
 
 use blockscan::catalog::Catalog;
-use blockscan::pipeline::refine::{Fitted, RefineParams, Survey, refine};
+use blockscan::pipeline::refine::{Fitted, RETYPE_INSIDE_PENALTY, RefineParams, Survey, refine};
 use blockscan::pose::simulate::{Placed, SensorSim, random_rotation, simulate};
 use blockscan::pose::{FitParams, ModelParams, PoseModel, fit_segment};
 use glam::{DVec3, Vec3};
@@ -204,4 +204,33 @@ fn flattish_fits_on_points_called_ground_are_ground() {
     // A block showing its full thickness is never ground by this test (the foreground
     // share has its own bar, [`RefineParams::min_foreground_share`]).
     assert!(!p.ground_like(2.0 * p.ground_thickness_rel, 66, 100));
+}
+
+/// Re-typing weighs evidence, not counts: on a TP4's soundings, the TP4 at its pose has
+/// nearly one unit of evidence per point, while a TP8 put at the same pose swallows the
+/// soundings into its solid and has less than none; loose points weigh less than close
+/// ones, and a point inside costs [`RETYPE_INSIDE_PENALTY`].
+#[test]
+fn type_evidence_weighs_closeness_and_surface_inside() {
+    const MBES: SensorSim = SensorSim { density_per_m2: 300.0, noise_m: 0.01, view: DVec3::Z };
+    let catalog = shipped_catalog();
+    let (tp4, tp8) = (catalog.get("TP4").unwrap(), catalog.get("TP8").unwrap());
+    let (m4, m8) = (PoseModel::build(tp4, &ModelParams::default()).unwrap(), PoseModel::build(tp8, &ModelParams::default()).unwrap());
+    let rotation = random_rotation(&mut ChaCha8Rng::seed_from_u64(3));
+    let position = DVec3::new(0.0, 0.0, 1.0);
+    let (points, _) = simulate(&[Placed { block: tp4, rotation, position }], &MBES, 5).unwrap();
+    let sensor = vec![1; points.len()];
+    let survey = Survey::new(&points, &sensor).unwrap();
+    let p = RefineParams::default();
+    let (own, own_inside) = survey.explained_and_inside(&m4, rotation, position, &p);
+    let right = survey.evidence(&own, own_inside, &p);
+    assert!(own.len() as f32 > 0.95 * points.len() as f32, "{} of {}", own.len(), points.len());
+    assert!(right > 0.8 * own.len() as f32 && right <= own.len() as f32, "{right} for {} points", own.len());
+    let (big, big_inside) = survey.explained_and_inside(&m8, rotation, position, &p);
+    assert!(big_inside > 0);
+    assert!(survey.evidence(&big, big_inside, &p) < 0.5 * right);
+    // One point at the tolerance weighs nothing, one on the surface one; one inside costs the penalty.
+    let d = p.mbes_tolerance_m;
+    assert!((survey.evidence(&[(0, 0.0), (1, d)], 0, &p) - 1.0).abs() < 1e-5);
+    assert!((survey.evidence(&[(0, 0.0)], 1, &p) - (1.0 - RETYPE_INSIDE_PENALTY)).abs() < 1e-5);
 }

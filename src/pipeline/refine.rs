@@ -73,6 +73,11 @@ pub struct RefineParams {
     /// … when more than this share of the foreground points around the block is
     /// unexplained.
     pub rehypothesise_unexplained: f32,
+    /// … and always around blocks whose surroundings are mostly MBES soundings: a
+    /// top-only, noisy view of a block is often fitted by a wrong pose that still explains
+    /// most points around it (MBES development sets: recall +1.0 / +2.0, precision +0.7 /
+    /// +1.5).
+    pub rehypothesise_mbes: bool,
     /// Polished blocks may change type ([`retype`]).
     pub retype: bool,
     /// How unexplained points are grouped into the pieces that seed step 4's balls.
@@ -138,7 +143,7 @@ impl RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5 }
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5 }
     }
 }
 
@@ -271,6 +276,15 @@ impl<'a> Survey<'a> {
         self.explained_and_inside(model, rotation, position, p).0
     }
 
+    /// How much the survey says a block of a type is where it is posed: each explained
+    /// point weighs by how close it lies (1 − (d / tolerance)²), and each point observed
+    /// inside the solid takes [`RETYPE_INSIDE_PENALTY`] away (surface cannot be seen inside
+    /// a block; a too-big type swallows its neighbours' surface).
+    pub fn evidence(&self, explained: &[(u32, f32)], inside: usize, p: &RefineParams) -> f32 {
+        let close: f32 = explained.iter().map(|&(i, d)| 1.0 - (d / self.tolerance(i as usize, p)).powi(2)).sum();
+        close - RETYPE_INSIDE_PENALTY * inside as f32
+    }
+
     /// [`Self::explained`], and the number of points inside the posed solid deeper than
     /// the tolerance: observed surface inside a block means the block is not there (a fit
     /// sunk into the ground or spanning two blocks).
@@ -356,21 +370,26 @@ fn polish(survey: &Survey, model: &PoseModel, f: &mut Fitted, p: &RefineParams, 
 
 /// Re-decides the type of a polished block seen mostly by MBES on every survey point
 /// around it, not only its segment's: each candidate of the neighbouring sizes of its
-/// shape starts from the block's pose, is polished the same
-/// way, and wins when it explains at least [`RETYPE_GAIN`] × as many points without
+/// shape starts from the block's pose, is polished the same way, and wins when its
+/// [`Survey::evidence`] is at least [`RETYPE_GAIN`] × the current type's, without
 /// observed surface inside its solid. A segment holding part of a big block (a block
 /// split by the segmentation, or seen in part by a noisy sensor) is often fitted best by
-/// a smaller type of the same family; the whole block's points say otherwise.
+/// a smaller type of the same family; the whole block's points say otherwise. A too-big
+/// type explains its neighbours' soundings loosely and swallows some of their surface,
+/// which the evidence weighs against it (by counts alone, half the type errors on MBES
+/// blocks of the development sets were small blocks called big; with the evidence and
+/// the MBES re-hypotheses, type accuracy there 93.6 → 95.1 % and 88.9 → 89.8 %).
 fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefineParams) {
     let Some(current) = models.get(f.model) else { return };
-    let (own, _) = survey.explained_and_inside(current, f.rotation(), f.position(), p);
+    let (own, own_inside) = survey.explained_and_inside(current, f.rotation(), f.position(), p);
     // Only blocks seen mostly by MBES: UAV blocks' types were right on the held-out scenes
     // (type accuracy 99–100 %), and each trial costs a polish.
     let mbes = own.iter().filter(|(i, _)| survey.sensor.get(*i as usize) == Some(&1)).count();
     if mbes * 2 <= own.len() {
         return;
     }
-    let mut best: Option<(Fitted, usize)> = None;
+    let mut best: Option<(Fitted, f32)> = None;
+    let own_evidence = survey.evidence(&own, own_inside, p);
     for (k, model) in models.iter().enumerate() {
         // Only the neighbouring sizes of the same shape (same symmetry group order, diameter
         // within RETYPE_SIZE_RATIO): a part of a big block looks like a smaller block of its
@@ -379,11 +398,11 @@ fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefinePara
         if k == f.model || model.symmetry.rotations.len() != current.symmetry.rotations.len() || !(1.0 / RETYPE_SIZE_RATIO..=RETYPE_SIZE_RATIO).contains(&ratio) {
             continue;
         }
-        // It can only win with more points than lie within its reach: skip it cheaply
+        // It can only win with more evidence than points within its reach: skip it cheaply
         // when there are not that many (most blocks, whose neighbours are explained).
         let reach = 0.6 * model.diameter + p.mbes_tolerance_m.max(p.uav_tolerance_m);
         let within = survey.tree.query(&f.position().as_vec3().to_array()).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();
-        let bar = best.as_ref().map_or(RETYPE_GAIN * own.len() as f32, |b| b.1 as f32);
+        let bar = best.as_ref().map_or(RETYPE_GAIN * own_evidence, |b| b.1);
         if within.len() as f32 <= bar {
             continue;
         }
@@ -404,28 +423,73 @@ fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefinePara
         trial.model = k;
         polish(survey, model, &mut trial, p, TRIAL);
         let (explained, inside) = survey.explained_and_inside(model, trial.rotation(), trial.position(), p);
-        if p.inside_allowed(inside, explained.len()) && explained.len() as f32 > bar {
-            best = Some((trial, explained.len()));
+        let evidence = survey.evidence(&explained, inside, p);
+        if p.inside_allowed(inside, explained.len()) && evidence > bar {
+            best = Some((trial, evidence));
         }
     }
-    if let Some((mut trial, explained)) = best {
+    if let Some((mut trial, evidence)) = best {
         if let Some(m) = models.get(trial.model) {
             polish(survey, m, &mut trial, p, POLISH);
         }
         // The winner's fitness now describes the points it explains around it.
         let w = trial.fit.best;
         if let Some(t) = trial.fit.fits.get_mut(w) {
-            t.scores.fitness = t.scores.fitness.max(f.fit.winner().scores.fitness * explained as f64 / own.len().max(1) as f64).min(1.0);
+            t.scores.fitness = t.scores.fitness.max(f.fit.winner().scores.fitness * f64::from(evidence / own_evidence.max(1.0))).min(1.0);
         }
         *f = trial;
     }
 }
 
-/// Another type replaces a block's type when it explains this many times as many points.
+/// Debug (`BLOCKSCAN_DEBUG_RETYPE`): per type of the block's family, polished from the
+/// block's pose, the points it explains, their kernel sum, mean distance, the points
+/// inside, and the coverage of its upward surface.
+fn debug_types(survey: &Survey, models: &[&PoseModel], f: &Fitted, before: usize, p: &RefineParams) {
+    let Some(current) = models.get(f.model) else { return };
+    let w = f.position();
+    let own = survey.explained(current, f.rotation(), w, p);
+    let mbes = own.iter().filter(|(i, _)| survey.sensor.get(*i as usize) == Some(&1)).count();
+    let mut line = format!("retype: at ({:.2}, {:.2}, {:.2}) mbes {mbes}/{} was {} now {}", w.x, w.y, w.z, own.len(), models.get(before).map_or("?", |m| m.type_name.as_str()), current.type_name);
+    for (k, model) in models.iter().enumerate() {
+        let ratio = model.diameter / current.diameter.max(1e-6);
+        if model.symmetry.rotations.len() != current.symmetry.rotations.len() || !(1.0 / 1.6..=1.6).contains(&ratio) {
+            continue;
+        }
+        let mut trial = f.clone();
+        if k != f.model {
+            let winner = f.fit.winner().clone();
+            trial.fit.fits.push(crate::pose::TypeFit { type_name: model.type_name.clone(), ..winner.clone() });
+            let slot = trial.fit.fits.len() - 1;
+            if let Some(t) = trial.fit.fits.get_mut(slot) {
+                t.rotation = model.symmetry.canonical(winner.rotation);
+            }
+            trial.fit.best = slot;
+            trial.model = k;
+            polish(survey, model, &mut trial, p, POLISH);
+        }
+        let (e, inside) = survey.explained_and_inside(model, trial.rotation(), trial.position(), p);
+        let mut kernel = 0.0f32;
+        let mut sum_d = 0.0f32;
+        for &(i, d) in &e {
+            let t = survey.tolerance(i as usize, p);
+            kernel += 1.0 - (d / t).powi(2);
+            sum_d += d;
+        }
+        let pts: Vec<Vec3> = e.iter().map(|&(i, _)| survey.points[i as usize]).collect();
+        let s = crate::pose::score::score(model, &pts, &survey.tree, trial.rotation(), trial.position(), p.mbes_tolerance_m, Vec3::Z, p.mbes_tolerance_m);
+        let shift = trial.position().distance(w);
+        line += &format!(" | {} n {} k {:.1} d {:.3} in {} vis {:.3} rmse {:.3} shift {:.3}", model.type_name, e.len(), kernel, sum_d / e.len().max(1) as f32, inside, s.visibility, s.rmse, shift);
+    }
+    eprintln!("{line}");
+}
+
+/// Another type replaces a block's type when its evidence is this many times the current's.
 pub const RETYPE_GAIN: f32 = 1.1;
 /// Types tried by [`retype`] differ in diameter by at most this factor (the catalog's
 /// tetrapods step by 2^(1/3) ≈ 1.26 in size).
 pub const RETYPE_SIZE_RATIO: f32 = 1.3;
+/// Evidence a point observed inside a block's solid takes away (in explained points).
+pub const RETYPE_INSIDE_PENALTY: f32 = 4.0;
 
 /// The pose of a ball's fit that refinement keeps: of the alternatives (the fit's own
 /// choice first), the one explaining the most survey points no accepted block explains,
@@ -500,7 +564,11 @@ fn assign(
             polish(survey, m, f, p, POLISH);
         }
         if p.retype {
+            let before = f.model;
             retype(survey, models, f, p);
+            if std::env::var_os("BLOCKSCAN_DEBUG_RETYPE").is_some() {
+                debug_types(survey, models, f, before, p);
+            }
         }
     });
     polished.extend(blocks.iter().map(|f| f.id));
@@ -696,7 +764,9 @@ pub fn refine(
                 // Where the accepted blocks explain nearly everything around, there is
                 // nothing for a competing hypothesis to win.
                 let unexplained = ball.iter().filter(|&&i| labels[i as usize] < 0).count();
-                if ball.len() >= 2 * p.min_points && unexplained as f32 > p.rehypothesise_unexplained * ball.len() as f32 {
+                let mbes = ball.iter().filter(|&&i| survey.sensor.get(i as usize) == Some(&1)).count();
+                let always = p.rehypothesise_mbes && mbes * 2 > ball.len();
+                if ball.len() >= 2 * p.min_points && (always || unexplained as f32 > p.rehypothesise_unexplained * ball.len() as f32) {
                     ball.sort_unstable();
                     balls.push(ball);
                 }
