@@ -75,8 +75,8 @@ pub struct RefineParams {
     pub rehypothesise_unexplained: f32,
     /// … and always around blocks whose surroundings are mostly MBES soundings: a
     /// top-only, noisy view of a block is often fitted by a wrong pose that still explains
-    /// most points around it (MBES development sets: recall +1.0 / +2.0, precision +0.7 /
-    /// +1.5).
+    /// most points around it (MBES development sets, with the evidence re-type: segmentation
+    /// precision +0.7 / +1.1, recall +1.3 / +1.3).
     pub rehypothesise_mbes: bool,
     /// Polished blocks may change type ([`retype`]).
     pub retype: bool,
