@@ -219,6 +219,11 @@ impl<'a> Survey<'a> {
         free as f32 / known.max(1) as f32
     }
 
+    /// Whether point `i` is an MBES sounding.
+    fn is_mbes(&self, i: u32) -> bool {
+        self.sensor.get(i as usize) == Some(&1)
+    }
+
     fn tolerance(&self, i: usize, p: &RefineParams) -> f32 {
         if self.sensor.get(i) == Some(&1) { p.mbes_tolerance_m } else { p.uav_tolerance_m }
     }
@@ -368,6 +373,26 @@ fn polish(survey: &Survey, model: &PoseModel, f: &mut Fitted, p: &RefineParams, 
     }
 }
 
+/// The block as type `k` (`model`), at the block's pose: the start of a re-type trial.
+fn as_type(f: &Fitted, k: usize, model: &PoseModel) -> Fitted {
+    let mut trial = f.clone();
+    let winner = f.fit.winner().clone();
+    let slot = match trial.fit.fits.iter().position(|t| t.type_name == model.type_name) {
+        Some(i) => i,
+        None => {
+            trial.fit.fits.push(crate::pose::TypeFit { type_name: model.type_name.clone(), ..winner.clone() });
+            trial.fit.fits.len() - 1
+        }
+    };
+    if let Some(t) = trial.fit.fits.get_mut(slot) {
+        t.rotation = model.symmetry.canonical(winner.rotation);
+        t.position = winner.position;
+    }
+    trial.fit.best = slot;
+    trial.model = k;
+    trial
+}
+
 /// Re-decides the type of a polished block seen mostly by MBES on every survey point
 /// around it, not only its segment's: each candidate of the neighbouring sizes of its
 /// shape starts from the block's pose, is polished the same way, and wins when its
@@ -384,7 +409,7 @@ fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefinePara
     let (own, own_inside) = survey.explained_and_inside(current, f.rotation(), f.position(), p);
     // Only blocks seen mostly by MBES: UAV blocks' types were right on the held-out scenes
     // (type accuracy 99–100 %), and each trial costs a polish.
-    let mbes = own.iter().filter(|(i, _)| survey.sensor.get(*i as usize) == Some(&1)).count();
+    let mbes = own.iter().filter(|(i, _)| survey.is_mbes(*i)).count();
     if mbes * 2 <= own.len() {
         return;
     }
@@ -406,21 +431,7 @@ fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefinePara
         if within.len() as f32 <= bar {
             continue;
         }
-        let mut trial = f.clone();
-        let winner = f.fit.winner().clone();
-        let slot = match trial.fit.fits.iter().position(|t| t.type_name == model.type_name) {
-            Some(i) => i,
-            None => {
-                trial.fit.fits.push(crate::pose::TypeFit { type_name: model.type_name.clone(), ..winner.clone() });
-                trial.fit.fits.len() - 1
-            }
-        };
-        if let Some(t) = trial.fit.fits.get_mut(slot) {
-            t.rotation = model.symmetry.canonical(winner.rotation);
-            t.position = winner.position;
-        }
-        trial.fit.best = slot;
-        trial.model = k;
+        let mut trial = as_type(f, k, model);
         polish(survey, model, &mut trial, p, TRIAL);
         let (explained, inside) = survey.explained_and_inside(model, trial.rotation(), trial.position(), p);
         let evidence = survey.evidence(&explained, inside, p);
@@ -448,33 +459,23 @@ fn debug_types(survey: &Survey, models: &[&PoseModel], f: &Fitted, before: usize
     let Some(current) = models.get(f.model) else { return };
     let w = f.position();
     let own = survey.explained(current, f.rotation(), w, p);
-    let mbes = own.iter().filter(|(i, _)| survey.sensor.get(*i as usize) == Some(&1)).count();
+    let mbes = own.iter().filter(|(i, _)| survey.is_mbes(*i)).count();
     let mut line = format!("retype: at ({:.2}, {:.2}, {:.2}) mbes {mbes}/{} was {} now {}", w.x, w.y, w.z, own.len(), models.get(before).map_or("?", |m| m.type_name.as_str()), current.type_name);
     for (k, model) in models.iter().enumerate() {
         let ratio = model.diameter / current.diameter.max(1e-6);
         if model.symmetry.rotations.len() != current.symmetry.rotations.len() || !(1.0 / 1.6..=1.6).contains(&ratio) {
             continue;
         }
-        let mut trial = f.clone();
-        if k != f.model {
-            let winner = f.fit.winner().clone();
-            trial.fit.fits.push(crate::pose::TypeFit { type_name: model.type_name.clone(), ..winner.clone() });
-            let slot = trial.fit.fits.len() - 1;
-            if let Some(t) = trial.fit.fits.get_mut(slot) {
-                t.rotation = model.symmetry.canonical(winner.rotation);
-            }
-            trial.fit.best = slot;
-            trial.model = k;
-            polish(survey, model, &mut trial, p, POLISH);
-        }
+        let trial = if k == f.model {
+            f.clone()
+        } else {
+            let mut t = as_type(f, k, model);
+            polish(survey, model, &mut t, p, POLISH);
+            t
+        };
         let (e, inside) = survey.explained_and_inside(model, trial.rotation(), trial.position(), p);
-        let mut kernel = 0.0f32;
-        let mut sum_d = 0.0f32;
-        for &(i, d) in &e {
-            let t = survey.tolerance(i as usize, p);
-            kernel += 1.0 - (d / t).powi(2);
-            sum_d += d;
-        }
+        let kernel = survey.evidence(&e, 0, p);
+        let sum_d: f32 = e.iter().map(|&(_, d)| d).sum();
         let pts: Vec<Vec3> = e.iter().map(|&(i, _)| survey.points[i as usize]).collect();
         let s = crate::pose::score::score(model, &pts, &survey.tree, trial.rotation(), trial.position(), p.mbes_tolerance_m, Vec3::Z, p.mbes_tolerance_m);
         let shift = trial.position().distance(w);
@@ -604,7 +605,7 @@ fn assign(
         let called = called_block(e, foreground);
         if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
             let w = blocks[k].position();
-            let mbes = e.iter().filter(|(i, _)| survey.sensor.get(*i as usize) == Some(&1)).count();
+            let mbes = e.iter().filter(|(i, _)| survey.is_mbes(*i)).count();
             eprintln!("refine: block {} at ({:.2}, {:.2}, {:.2}) fitness {:.2} explained {} mbes {} free {:.3} inside {} thickness {:.3} foreground {}", blocks[k].id, w.x, w.y, w.z, blocks[k].fit.winner().scores.fitness, e.len(), mbes, j.free, j.inside, j.thickness, called);
         }
         let ground = p.ground_like(j.thickness, called, e.len());
@@ -663,7 +664,7 @@ pub fn calibrate(survey: &Survey, models: &[&PoseModel], blocks: &[Fitted], p: &
         .collect();
     let mut by_sensor: [Vec<f32>; 2] = [Vec::new(), Vec::new()];
     for (i, d) in found.into_iter().flatten() {
-        let k = if survey.sensor.get(i as usize) == Some(&1) { 1 } else { 0 };
+        let k = if survey.is_mbes(i) { 1 } else { 0 };
         by_sensor[k].push(d);
     }
     let sigma = |v: &mut Vec<f32>| -> Option<f32> {
@@ -764,7 +765,7 @@ pub fn refine(
                 // Where the accepted blocks explain nearly everything around, there is
                 // nothing for a competing hypothesis to win.
                 let unexplained = ball.iter().filter(|&&i| labels[i as usize] < 0).count();
-                let mbes = ball.iter().filter(|&&i| survey.sensor.get(i as usize) == Some(&1)).count();
+                let mbes = ball.iter().filter(|&&i| survey.is_mbes(i)).count();
                 let always = p.rehypothesise_mbes && mbes * 2 > ball.len();
                 if ball.len() >= 2 * p.min_points && (always || unexplained as f32 > p.rehypothesise_unexplained * ball.len() as f32) {
                     ball.sort_unstable();
