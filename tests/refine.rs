@@ -234,3 +234,42 @@ fn type_evidence_weighs_closeness_and_surface_inside() {
     assert!((survey.evidence(&[(0, 0.0), (1, d)], 0, &p) - 1.0).abs() < 1e-5);
     assert!((survey.evidence(&[(0, 0.0)], 1, &p) - (1.0 - RETYPE_INSIDE_PENALTY)).abs() < 1e-5);
 }
+
+/// A big block seen in part by MBES and fitted as a small one, placed wrongly, gets a
+/// bigger type's fit on the wider ball around it ([`RefineParams::rehypothesise_bigger`]),
+/// which replaces it: refinement ends with the TP8 where it lies.
+#[test]
+fn a_big_block_fitted_as_a_small_one_is_refitted_big() {
+    const MBES: SensorSim = SensorSim { density_per_m2: 150.0, noise_m: 0.02, view: DVec3::Z };
+    let catalog = shipped_catalog();
+    let (tp4, tp8) = (catalog.get("TP4").unwrap(), catalog.get("TP8").unwrap());
+    let (m4, m8) = (PoseModel::build(tp4, &ModelParams::default()).unwrap(), PoseModel::build(tp8, &ModelParams::default()).unwrap());
+    let models = [&m4, &m8];
+    let mut found_right = Vec::new();
+    for seed in 0..4u64 {
+        let rotation = random_rotation(&mut ChaCha8Rng::seed_from_u64(seed));
+        let position = DVec3::new(0.0, 0.0, 1.0);
+        // Seen in part: the soundings of one half are lost (shadowed by neighbours).
+        let (points, _) = simulate(&[Placed { block: tp8, rotation, position }], &MBES, 5 + seed).unwrap();
+        let points: Vec<Vec3> = points.into_iter().filter(|q| q.x > 0.0).collect();
+        let sensor = vec![1; points.len()];
+        let survey = Survey::new(&points, &sensor).unwrap();
+        // Only the small type was fitted.
+        let params = FitParams::default();
+        let Ok(fit) = fit_segment(&points, None, &[&m4], &params, 1) else { continue };
+        assert!(fit.winner().position.distance(position) > 0.1, "the premise is a TP4 placed wrongly");
+        let blocks = vec![Fitted { id: 1, model: 0, fit }];
+        let refit = refit_on(&points, &models, &params);
+        let right = |p: &RefineParams| {
+            let (found, _) = refine(&survey, &models, blocks.clone(), &vec![1; points.len()], &vec![true; points.len()], p, &refit);
+            found.iter().any(|f| f.fit.winner().type_name == "TP8" && f.fit.winner().position.distance(position) < 0.1)
+        };
+        // The other ways to the TP8 off (re-typing from the wrong pose, the ball of all
+        // points around the block): only the bigger type's fit can find it.
+        let alone = RefineParams { retype: false, rehypothesise_mbes: false, rehypothesise_unexplained: 1.0, ..RefineParams::default() };
+        found_right.push((right(&RefineParams::default()), right(&alone), right(&RefineParams { rehypothesise_bigger: false, ..alone })));
+    }
+    eprintln!("(default, bigger fit alone, neither) per seed: {found_right:?}");
+    assert!(found_right.len() >= 3);
+    assert!(found_right.iter().all(|r| r.0 && r.1 && !r.2), "per seed (default, bigger fit alone, neither): {found_right:?}");
+}

@@ -78,6 +78,14 @@ pub struct RefineParams {
     /// most points around it (MBES development sets, with the evidence re-type: segmentation
     /// precision +0.7 / +1.1, recall +1.3 / +1.3).
     pub rehypothesise_mbes: bool,
+    /// Around each block seen mostly by MBES whose type has a bigger one in its family, the
+    /// first round of step 4 also fits a ball of the largest type's reach of the points the
+    /// block or no block explains, and a bigger type's fit there replaces the block when
+    /// the survey says more for it ([`bigger_fit`]): a big block seen in part is often
+    /// fitted as a small one placed wrongly, from which re-typing cannot reach the right
+    /// pose (MBES development sets: detection precision +1.3 / +0.9, type accuracy +1.0 /
+    /// +0.4 %).
+    pub rehypothesise_bigger: bool,
     /// Polished blocks may change type ([`retype`]).
     pub retype: bool,
     /// How unexplained points are grouped into the pieces that seed step 4's balls.
@@ -143,7 +151,7 @@ impl RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5 }
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, rehypothesise_bigger: true, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5 }
     }
 }
 
@@ -527,6 +535,46 @@ fn choose(survey: &Survey, models: &[&PoseModel], alternatives: Vec<Fitted>, lab
     alternatives.into_iter().nth(k)
 }
 
+/// Whether `f`'s type has a bigger one in its family (same symmetry group order, diameter
+/// more than 1.1 × as large): a block seen in part by MBES is often fitted as a smaller one.
+fn has_bigger_type(models: &[&PoseModel], f: &Fitted) -> bool {
+    models.get(f.model).is_some_and(|m| models.iter().any(|o| o.symmetry.rotations.len() == m.symmetry.rotations.len() && o.diameter > 1.1 * m.diameter))
+}
+
+/// The fit of a bigger type that replaces block `f` ([`RefineParams::rehypothesise_bigger`]):
+/// of the `alternatives` fitted on the wider ball around it, those of a bigger type of its
+/// family are polished, and the one with the most [`Survey::evidence`] replaces `f` when
+/// that is more than `f`'s own, at most [`BIGGER_MAX_OTHERS_SHARE`] of its explained
+/// points are other blocks' (`labels`), and it shows neither observed surface inside nor
+/// free space. It keeps `f`'s id.
+fn bigger_fit(survey: &Survey, models: &[&PoseModel], f: &Fitted, alternatives: Vec<Fitted>, labels: &[i32], p: &RefineParams) -> Option<Fitted> {
+    let current = models.get(f.model)?;
+    let (own, own_inside) = survey.explained_and_inside(current, f.rotation(), f.position(), p);
+    let mut best: Option<(Fitted, f32)> = None;
+    let mut bar = survey.evidence(&own, own_inside, p);
+    for mut y in alternatives {
+        let Some(m) = models.get(y.model) else { continue };
+        if m.symmetry.rotations.len() != current.symmetry.rotations.len() || m.diameter <= 1.1 * current.diameter {
+            continue;
+        }
+        polish(survey, m, &mut y, p, POLISH);
+        let (e, inside) = survey.explained_and_inside(m, y.rotation(), y.position(), p);
+        let others = e.iter().filter(|(i, _)| labels.get(*i as usize).is_some_and(|&l| l >= 0 && l != f.id)).count();
+        let evidence = survey.evidence(&e, inside, p);
+        if evidence <= bar || !p.inside_allowed(inside, e.len()) || others as f32 > BIGGER_MAX_OTHERS_SHARE * e.len() as f32 || survey.free_space_share(m, y.rotation(), y.position(), p) > p.max_free_space {
+            continue;
+        }
+        y.id = f.id;
+        bar = evidence;
+        best = Some((y, evidence));
+    }
+    best.map(|b| b.0)
+}
+
+/// A bigger type's fit replaces a block only when at most this share of the points it
+/// explains are other blocks' (else it spans two blocks).
+pub const BIGGER_MAX_OTHERS_SHARE: f32 = 0.2;
+
 /// How many of the `explained` points the segmentation calls block points.
 fn called_block(explained: &[(u32, f32)], foreground: &[bool]) -> usize {
     explained.iter().filter(|(i, _)| foreground.get(*i as usize).copied().unwrap_or(false)).count()
@@ -756,7 +804,10 @@ pub fn refine(
         if round == 0 && p.rehypothesise {
             // Every accepted block also seeds a ball of all points around it: a block
             // fitted from part of its points (a wrong pose on a fragment) meets a
-            // hypothesis that explains more and loses in step 2.
+            // hypothesis that explains more and loses in step 2. Blocks seen mostly by
+            // MBES and typed small also meet a bigger type's fit on a wider ball of the
+            // points they or no block explain ([`RefineParams::rehypothesise_bigger`]).
+            let mut wider: Vec<(i32, Vec<u32>)> = Vec::new();
             for f in &blocks {
                 let c = f.position().as_vec3();
                 let r = 0.8 * reach;
@@ -767,9 +818,34 @@ pub fn refine(
                 let unexplained = ball.iter().filter(|&&i| labels[i as usize] < 0).count();
                 let mbes = ball.iter().filter(|&&i| survey.is_mbes(i)).count();
                 let always = p.rehypothesise_mbes && mbes * 2 > ball.len();
+                let ball_len = ball.len();
                 if ball.len() >= 2 * p.min_points && (always || unexplained as f32 > p.rehypothesise_unexplained * ball.len() as f32) {
                     ball.sort_unstable();
                     balls.push(ball);
+                }
+                if p.rehypothesise_bigger && mbes * 2 > ball_len && has_bigger_type(models, f) {
+                    let found = survey.tree.query(&c.to_array()).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();
+                    let mut ball: Vec<u32> = found.iter().map(|n| n.item).filter(|&i| foreground.get(i as usize).copied().unwrap_or(false) && (labels[i as usize] < 0 || labels[i as usize] == f.id)).collect();
+                    if ball.len() >= 2 * p.min_points {
+                        ball.sort_unstable();
+                        wider.push((f.id, ball));
+                    }
+                }
+            }
+            let replaced: Vec<(i32, Fitted)> = wider
+                .par_iter()
+                .filter_map(|(id, pts)| {
+                    let f = blocks.iter().find(|f| f.id == *id)?;
+                    bigger_fit(survey, models, f, refit(pts, *id), &labels, p).map(|y| (*id, y))
+                })
+                .collect();
+            for (id, y) in replaced {
+                if let Some(f) = blocks.iter_mut().find(|f| f.id == id) {
+                    if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
+                        eprintln!("refine: block {id} at {:.2?} replaced by {} at {:.2?}", f.position(), models.get(y.model).map_or("?", |m| m.type_name.as_str()), y.position());
+                    }
+                    *f = y;
+                    judged.remove(&id);
                 }
             }
         }
