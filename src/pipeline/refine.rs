@@ -79,12 +79,12 @@ pub struct RefineParams {
     /// precision +0.7 / +1.1, recall +1.3 / +1.3).
     pub rehypothesise_mbes: bool,
     /// Around each block seen mostly by MBES whose type has a bigger one in its family, the
-    /// first round of step 4 also fits a ball of the largest type's reach of the points the
-    /// block or no block explains, and a bigger type's fit there replaces the block when
-    /// the survey says more for it ([`bigger_fit`]): a big block seen in part is often
-    /// fitted as a small one placed wrongly, from which re-typing cannot reach the right
-    /// pose (MBES development sets: detection precision +1.3 / +0.9, type accuracy +1.0 /
-    /// +0.4 %).
+    /// round of step 4 after the block is accepted also fits a ball of the largest type's
+    /// reach of the points the block or no block explains, and a bigger type's fit there
+    /// replaces the block when the survey says more for it ([`bigger_fit`]): a big block
+    /// seen in part is often fitted as a small one placed wrongly, from which re-typing
+    /// cannot reach the right pose (MBES development sets: detection +1.6 / +0.3 and
+    /// +2.7 / +0.9, type accuracy +0.6 and +1.9 %).
     pub rehypothesise_bigger: bool,
     /// Polished blocks may change type ([`retype`]).
     pub retype: bool,
@@ -571,6 +571,48 @@ fn bigger_fit(survey: &Survey, models: &[&PoseModel], f: &Fitted, alternatives: 
     best.map(|b| b.0)
 }
 
+/// [`RefineParams::rehypothesise_bigger`]: each block not `checked` before, seen mostly by
+/// MBES (more than half the foreground points within 0.8 `reach` of it) and of a type
+/// with a bigger one in its family, gets a fit on the ball of the points within `reach`
+/// that it or no block explains; the fits that replace their block ([`bigger_fit`]), by
+/// block id.
+#[allow(clippy::too_many_arguments)]
+fn bigger_fits(
+    survey: &Survey,
+    models: &[&PoseModel],
+    blocks: &[Fitted],
+    checked: &std::collections::HashSet<i32>,
+    labels: &[i32],
+    foreground: &[bool],
+    reach: f32,
+    p: &RefineParams,
+    refit: &(dyn Fn(&[u32], i32) -> Vec<Fitted> + Sync),
+) -> Vec<(i32, Fitted)> {
+    let is_foreground = |i: u32| foreground.get(i as usize).copied().unwrap_or(false);
+    let label = |i: u32| labels.get(i as usize).copied().unwrap_or(-1);
+    let mut wider: Vec<(&Fitted, Vec<u32>)> = Vec::new();
+    for f in blocks {
+        if checked.contains(&f.id) || !has_bigger_type(models, f) {
+            continue;
+        }
+        let c = f.position().as_vec3();
+        let around: Vec<u32> = survey.within(c, 0.8 * reach).into_iter().filter(|&i| is_foreground(i)).collect();
+        if survey_mbes_count(survey, &around) * 2 <= around.len() {
+            continue;
+        }
+        let ball: Vec<u32> = survey.within(c, reach).into_iter().filter(|&i| is_foreground(i) && (label(i) < 0 || label(i) == f.id)).collect();
+        if ball.len() >= 2 * p.min_points {
+            wider.push((f, ball));
+        }
+    }
+    wider.par_iter().filter_map(|(f, pts)| bigger_fit(survey, models, f, refit(pts, f.id), labels, p).map(|y| (f.id, y))).collect()
+}
+
+/// How many of the points `idx` are MBES soundings.
+fn survey_mbes_count(survey: &Survey, idx: &[u32]) -> usize {
+    idx.iter().filter(|&&i| survey.is_mbes(i)).count()
+}
+
 /// A bigger type's fit replaces a block only when at most this share of the points it
 /// explains are other blocks' (else it spans two blocks).
 pub const BIGGER_MAX_OTHERS_SHARE: f32 = 0.2;
@@ -758,6 +800,8 @@ pub fn refine(
     let (mut blocks, mut labels) = assign(survey, models, blocks, &mut polished, &mut judged, &mut foreground, p);
     let reach = models.iter().map(|m| m.diameter).fold(0.0f32, f32::max) * 0.5;
     let mut next_id = blocks.iter().map(|f| f.id).chain(segments.iter().copied()).max().unwrap_or(0) + 1;
+    // Blocks that had their bigger-type fit ([`RefineParams::rehypothesise_bigger`]).
+    let mut checked: std::collections::HashSet<i32> = std::collections::HashSet::new();
     for round in 0..p.leftover_rounds {
         // Step 4: the unexplained points of segments, pieces largest first; each piece
         // seeds a ball of unexplained points (fragments of one block in several segments
@@ -804,10 +848,7 @@ pub fn refine(
         if round == 0 && p.rehypothesise {
             // Every accepted block also seeds a ball of all points around it: a block
             // fitted from part of its points (a wrong pose on a fragment) meets a
-            // hypothesis that explains more and loses in step 2. Blocks seen mostly by
-            // MBES and typed small also meet a bigger type's fit on a wider ball of the
-            // points they or no block explain ([`RefineParams::rehypothesise_bigger`]).
-            let mut wider: Vec<(i32, Vec<u32>)> = Vec::new();
+            // hypothesis that explains more and loses in step 2.
             for f in &blocks {
                 let c = f.position().as_vec3();
                 let r = 0.8 * reach;
@@ -818,27 +859,15 @@ pub fn refine(
                 let unexplained = ball.iter().filter(|&&i| labels[i as usize] < 0).count();
                 let mbes = ball.iter().filter(|&&i| survey.is_mbes(i)).count();
                 let always = p.rehypothesise_mbes && mbes * 2 > ball.len();
-                let ball_len = ball.len();
                 if ball.len() >= 2 * p.min_points && (always || unexplained as f32 > p.rehypothesise_unexplained * ball.len() as f32) {
                     ball.sort_unstable();
                     balls.push(ball);
                 }
-                if p.rehypothesise_bigger && mbes * 2 > ball_len && has_bigger_type(models, f) {
-                    let found = survey.tree.query(&c.to_array()).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();
-                    let mut ball: Vec<u32> = found.iter().map(|n| n.item).filter(|&i| foreground.get(i as usize).copied().unwrap_or(false) && (labels[i as usize] < 0 || labels[i as usize] == f.id)).collect();
-                    if ball.len() >= 2 * p.min_points {
-                        ball.sort_unstable();
-                        wider.push((f.id, ball));
-                    }
-                }
             }
-            let replaced: Vec<(i32, Fitted)> = wider
-                .par_iter()
-                .filter_map(|(id, pts)| {
-                    let f = blocks.iter().find(|f| f.id == *id)?;
-                    bigger_fit(survey, models, f, refit(pts, *id), &labels, p).map(|y| (*id, y))
-                })
-                .collect();
+        }
+        if p.rehypothesise_bigger {
+            let replaced = bigger_fits(survey, models, &blocks, &checked, &labels, &foreground, reach, p, refit);
+            checked.extend(blocks.iter().map(|f| f.id));
             for (id, y) in replaced {
                 if let Some(f) = blocks.iter_mut().find(|f| f.id == id) {
                     if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
