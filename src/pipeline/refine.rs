@@ -20,6 +20,10 @@
 //!    several poses per type and the survey picks one ([`choose`]): a ball often holds only
 //!    part of a block, which poses that put the rest of it elsewhere fit as well.
 //!
+//! 5. In the round after a block is accepted, a block seen mostly by MBES and typed as the
+//!    smaller of its family also gets a bigger type's fit on a wider ball around it, which
+//!    replaces it when the survey says more for it ([`RefineParams::rehypothesise_bigger`]).
+//!
 //! Blocks most of whose points the segmentation calls ground are dropped in step 2 too, and
 //! so are flat ones (ground fitted by part of a block's surface), the more readily the more
 //! of their points the segmentation calls ground ([`RefineParams::ground_like`]).
@@ -865,9 +869,11 @@ pub fn refine(
                 }
             }
         }
+        let mut replaced_any = false;
         if p.rehypothesise_bigger {
             let replaced = bigger_fits(survey, models, &blocks, &checked, &labels, &foreground, reach, p, refit);
             checked.extend(blocks.iter().map(|f| f.id));
+            replaced_any = !replaced.is_empty();
             for (id, y) in replaced {
                 if let Some(f) = blocks.iter_mut().find(|f| f.id == id) {
                     if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
@@ -890,7 +896,8 @@ pub fn refine(
             r
         }).collect();
         next_id += balls.len() as i32;
-        if extra.is_empty() {
+        // A replaced block is judged and its points assigned again even when no ball was fitted.
+        if extra.is_empty() && !replaced_any {
             break;
         }
         blocks.extend(extra);
