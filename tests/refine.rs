@@ -3,10 +3,12 @@
 //! lies on, and drops a fit sunk into the ground.
 
 use blockscan::catalog::Catalog;
-use blockscan::pipeline::refine::{Fitted, RETYPE_INSIDE_PENALTY, RefineParams, Survey, refine};
+use blockscan::pipeline::refine::{Fitted, RETYPE_INSIDE_PENALTY, RefineParams, Survey, mutual_penetration, refine};
 use blockscan::pose::simulate::{Placed, SensorSim, random_rotation, simulate};
-use blockscan::pose::{FitParams, ModelParams, PoseModel, fit_segment};
-use glam::{DVec3, Vec3};
+use blockscan::pose::model::Side;
+use blockscan::pose::score::Scores;
+use blockscan::pose::{FitParams, ModelParams, PoseModel, SegmentFit, TypeFit, fit_segment};
+use glam::{DMat3, DVec3, Vec3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
@@ -272,4 +274,48 @@ fn a_big_block_fitted_as_a_small_one_is_refitted_big() {
     eprintln!("(default, bigger fit alone, neither) per seed: {found_right:?}");
     assert!(found_right.len() >= 3);
     assert!(found_right.iter().all(|r| r.0 && r.1 && !r.2), "per seed (default, bigger fit alone, neither): {found_right:?}");
+}
+
+#[test]
+fn of_two_blocks_that_run_into_each_other_the_better_one_stays() {
+    let catalog = shipped_catalog();
+    let tp4 = catalog.get("TP4").unwrap();
+    let model = PoseModel::build(tp4, &ModelParams::default()).unwrap();
+    let models = [&model];
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let d = tp4.diameter;
+    let (ra, rb) = (random_rotation(&mut rng), random_rotation(&mut rng));
+    // Spheres touching, then the second moved to a quarter of the diameter from the first.
+    let (pa, pb) = (DVec3::ZERO, DVec3::new(d, 0.0, 0.0));
+    let placed = |pb: DVec3| [Placed { block: tp4, rotation: ra, position: pa }, Placed { block: tp4, rotation: rb, position: pb }];
+    let depth = RefineParams::default().penetration_depth_rel;
+    let as_fitted = |id: i32, r: DMat3, p: DVec3| {
+        let own = [TypeFit { type_name: "TP4".into(), rotation: r, position: p, scores: Scores { fitness: 0.9, ..Scores::default() }, votes: 0 }];
+        Fitted { id, model: 0, fit: SegmentFit { best: 0, fits: own.to_vec(), points: 0, times: Default::default() } }
+    };
+    let (a, touching) = (as_fitted(1, ra, pa), as_fitted(2, rb, pb));
+    assert_eq!(mutual_penetration(&models, &a, &touching, depth), 0.0, "blocks whose bounding spheres touch cannot run into each other");
+    let pb = DVec3::new(0.25 * d, 0.0, 0.0);
+    let into = as_fitted(2, rb, pb);
+    let share = mutual_penetration(&models, &a, &into, depth);
+    assert!(share > RefineParams::default().max_penetration, "{share:.3} of the model points inside");
+    // Each seen alone, less the surface that lies inside the other (hidden there, as under
+    // a neighbour on a pile): no observed point tells that they overlap, only their solids.
+    let placed = placed(pb);
+    let mut points = Vec::new();
+    for (k, one) in placed.iter().enumerate() {
+        let other = &placed[1 - k];
+        let (seen, _) = simulate(std::slice::from_ref(one), &UAV, 3 + k as u64).unwrap();
+        points.extend(seen.into_iter().filter(|q| {
+            let local = (other.rotation.transpose() * (q.as_dvec3() - other.position)).as_vec3();
+            model.surface.side(local, 0.1) != Side::Inside
+        }));
+    }
+    let sensor = vec![0; points.len()];
+    let survey = Survey::new(&points, &sensor).unwrap();
+    let none = |_: &[u32], _: i32| Vec::new();
+    let kept = |p: &RefineParams| refine(&survey, &models, vec![a.clone(), into.clone()], &vec![0; points.len()], &vec![true; points.len()], p, &none).0.len();
+    // Without the test both stay; with it, the one accepted second is dropped.
+    assert_eq!(kept(&RefineParams { max_penetration: 1.0, ..RefineParams::default() }), 2);
+    assert_eq!(kept(&RefineParams::default()), 1);
 }

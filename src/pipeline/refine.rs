@@ -10,7 +10,8 @@
 //! 2. Blocks are accepted best first (fitness × explained points). A block with much of
 //!    its surface in observed free space (above the highest survey point around it) is a
 //!    wrong pose and is dropped; so is a block whose points are mostly explained by blocks
-//!    already accepted (a duplicate: a block split into two segments gives two fits).
+//!    already accepted (a duplicate: a block split into two segments gives two fits), and
+//!    one that runs into the solid of a block already accepted.
 //! 3. Every point goes to the accepted block whose surface is nearest, within tolerance.
 //! 4. Each piece of a segment left unexplained (per plan cell of half the largest block
 //!    diameter) seeds a ball of that radius of unexplained points, fitted once — a second block hidden in a merged segment, or
@@ -130,6 +131,14 @@ pub struct RefineParams {
     /// A block fewer of whose explained points than this share are called block points by
     /// the segmentation (its foreground) is ground.
     pub min_foreground_share: f32,
+    /// A block with more than this share of its model points inside the solid of a block
+    /// accepted before it (deeper than [`Self::penetration_depth_rel`]), or holding that
+    /// share of the other's, is wrong: blocks are solid, and a pose fitted to part of a
+    /// block often runs into a neighbour hidden from the sensor, where no observed point
+    /// can tell ([`mutual_penetration`]; 1 or more turns the test off).
+    pub max_penetration: f32,
+    /// … depth (× the diameter of the block entered) beyond which a point is inside.
+    pub penetration_depth_rel: f32,
 }
 
 impl RefineParams {
@@ -155,7 +164,7 @@ impl RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, rehypothesise_bigger: true, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5 }
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, rehypothesise_bigger: true, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5, max_penetration: 0.1, penetration_depth_rel: 0.04 }
     }
 }
 
@@ -612,6 +621,38 @@ fn bigger_fits(
     wider.par_iter().filter_map(|(f, pts)| bigger_fit(survey, models, f, refit(pts, f.id), labels, p).map(|y| (f.id, y))).collect()
 }
 
+/// The larger of the shares of `a`'s model points inside `b`'s posed solid and of `b`'s
+/// inside `a`'s, deeper than `depth_rel` × the diameter of the block entered; 0 for blocks
+/// too far apart to touch.
+pub fn mutual_penetration(models: &[&PoseModel], a: &Fitted, b: &Fitted, depth_rel: f32) -> f32 {
+    let (Some(ma), Some(mb)) = (models.get(a.model), models.get(b.model)) else { return 0.0 };
+    if a.position().distance(b.position()) as f32 > 0.5 * (ma.diameter + mb.diameter) {
+        return 0.0;
+    }
+    penetration(ma, a, mb, b, depth_rel).max(penetration(mb, b, ma, a, depth_rel))
+}
+
+/// Share of `a`'s model points (posed) inside `b`'s posed solid deeper than `depth_rel` ×
+/// `b`'s diameter.
+fn penetration(ma: &PoseModel, a: &Fitted, mb: &PoseModel, b: &Fitted, depth_rel: f32) -> f32 {
+    if ma.points.is_empty() {
+        return 0.0;
+    }
+    let (ra, ta) = (a.rotation(), a.position());
+    let (rb_t, tb) = (b.rotation().transpose(), b.position());
+    let depth = depth_rel * mb.diameter;
+    let inside = ma
+        .points
+        .iter()
+        .filter(|&&q| {
+            let world = ra * q.as_dvec3() + ta;
+            let in_b = (rb_t * (world - tb)).as_vec3();
+            mb.surface.side(in_b, depth) == Side::Inside
+        })
+        .count();
+    inside as f32 / ma.points.len() as f32
+}
+
 /// How many of the points `idx` are MBES soundings.
 fn survey_mbes_count(survey: &Survey, idx: &[u32]) -> usize {
     idx.iter().filter(|&&i| survey.is_mbes(i)).count()
@@ -716,6 +757,15 @@ fn assign(
         let already = e.iter().filter(|(i, _)| taken[*i as usize]).count();
         if already as f32 > p.duplicate_share * e.len() as f32 {
             continue;
+        }
+        if p.max_penetration < 1.0 {
+            let worst = accepted.iter().map(|&a| mutual_penetration(models, &blocks[k], &blocks[a], p.penetration_depth_rel)).fold(0.0, f32::max);
+            if worst > p.max_penetration {
+                if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
+                    eprintln!("refine: block {} enters an accepted block ({worst:.3} of the model points)", blocks[k].id);
+                }
+                continue;
+            }
         }
         for &(i, d) in e {
             taken[i as usize] = true;
