@@ -758,14 +758,13 @@ fn assign(
         if already as f32 > p.duplicate_share * e.len() as f32 {
             continue;
         }
-        if p.max_penetration < 1.0 {
-            let worst = accepted.iter().map(|&a| mutual_penetration(models, &blocks[k], &blocks[a], p.penetration_depth_rel)).fold(0.0, f32::max);
-            if worst > p.max_penetration {
-                if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
-                    eprintln!("refine: block {} enters an accepted block ({worst:.3} of the model points)", blocks[k].id);
-                }
-                continue;
+        if p.max_penetration < 1.0
+            && let Some(share) = accepted.iter().map(|&a| mutual_penetration(models, &blocks[k], &blocks[a], p.penetration_depth_rel)).find(|&s| s > p.max_penetration)
+        {
+            if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
+                eprintln!("refine: block {} enters an accepted block ({share:.3} of the model points)", blocks[k].id);
             }
+            continue;
         }
         for &(i, d) in e {
             taken[i as usize] = true;
