@@ -260,6 +260,33 @@ fn the_pipeline_starts_from_the_menu_shows_progress_and_cancels_cleanly() {
 }
 
 #[test]
+fn detection_can_be_limited_to_the_types_placed_on_the_section() {
+    let mut h = sample_app();
+    assert_eq!(h.app().session.detection_types(), Ok(None), "every catalog type by default");
+    h.apply(&Action::DetectTypes { types: vec!["TP4".into(), "XX".into()] }).unwrap();
+    assert!(h.app().session.last_error().is_some_and(|e| e.contains("\"XX\" is not a type")), "{:?}", h.app().session.last_error());
+    assert_eq!(h.app().session.detection_types(), Ok(None), "a bad request changes nothing");
+    h.apply(&Action::DetectTypes { types: vec!["TP8".into(), "TP4".into()] }).unwrap();
+    let types = h.app().session.detection_types().unwrap().unwrap();
+    assert_eq!(types, ["TP4", "TP8"], "in catalog order");
+    // The menu's ticks are the same setting: untick TP4 and TP8 too, and nothing is left to run.
+    h.harness.get_by_label("Pipeline").click();
+    h.settle().unwrap();
+    h.harness.get_by_label("Block types").click();
+    h.settle().unwrap();
+    h.harness.get_by_role_and_label(egui::accesskit::Role::CheckBox, "TP4").click();
+    h.settle().unwrap();
+    assert_eq!(h.app().session.detection_types().unwrap().unwrap(), ["TP8"]);
+    h.harness.get_by_role_and_label(egui::accesskit::Role::CheckBox, "TP8").click();
+    h.settle().unwrap();
+    assert!(h.app().session.detection_types().is_err());
+    h.apply(&Action::RunPipeline).unwrap();
+    assert!(h.app().session.last_error().is_some_and(|e| e.contains("every block type is left out")), "{:?}", h.app().session.last_error());
+    h.apply(&Action::DetectTypes { types: Vec::new() }).unwrap();
+    assert_eq!(h.app().session.detection_types(), Ok(None));
+}
+
+#[test]
 fn exports_csv_labelled_cloud_and_meshes() {
     let mut h = sample_app();
     let dir = tempfile::tempdir().unwrap();

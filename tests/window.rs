@@ -18,7 +18,7 @@ fn a_real_window_loads_the_sample_runs_the_pipeline_and_exports() {
     std::fs::write(
         &script,
         format!(
-            r#"[{{"action": "run_pipeline"}}, {{"action": "select", "id": 5}}, {{"action": "set_type", "type": "TP8"}},
+            r#"[{{"action": "detect_types", "types": ["TP4", "TP8"]}}, {{"action": "run_pipeline"}}, {{"action": "select", "id": 5}}, {{"action": "set_type", "type": "TP8"}},
                 {{"action": "export", "path": {:?}}}]"#,
             export.display().to_string()
         ),
@@ -52,10 +52,12 @@ fn a_real_window_loads_the_sample_runs_the_pipeline_and_exports() {
     let log: Vec<&str> = r["log"].as_array().unwrap().iter().filter_map(|l| l.as_str()).collect();
     assert!(log.iter().any(|l| l.starts_with("pipeline finished")), "{log:#?}");
     assert!(log.iter().any(|l| l.starts_with("detect: ")), "the real detection ran: {log:#?}");
+    assert!(log.iter().any(|l| *l == "detect types: TP4, TP8"), "{log:#?}");
     let plan = blockscan::plan::read_plan(&export).unwrap();
     assert_eq!(plan.block(5).unwrap().type_name, "TP8");
     // The exported plan is the pipeline's (one undoable step replaced the opened plan), edited.
     assert!(!plan.blocks.is_empty());
+    assert!(plan.blocks.iter().all(|b| b.type_name == "TP4" || b.type_name == "TP8"), "only the types asked for");
     assert_eq!(r["undo"][0], "blocks from the pipeline run");
     // A clean exit removes the autosave of the edit.
     assert!(!dir.path().join("state/autosave.json").exists());

@@ -94,6 +94,11 @@ pub enum Action {
     },
     /// Run the pipeline.
     RunPipeline,
+    /// Detect only these catalog types (empty: all of them).
+    DetectTypes {
+        /// Type names.
+        types: Vec<String>,
+    },
     /// Export (kind from the extension: .json, .csv, .ply, .obj).
     Export {
         /// File.
@@ -359,6 +364,7 @@ pub fn command_for(app: &App, a: &Action) -> Result<Command> {
         Action::Open { files } => Command::OpenClouds(crate::cli::parse_inputs(files, None)),
         Action::OpenPlan { path } => Command::OpenPlan(path.clone()),
         Action::RunPipeline => Command::RunPipeline,
+        Action::DetectTypes { types } => Command::DetectTypes(types.clone()),
         Action::Export { path } => {
             let kind = ExportKind::from_path(path)
                 .ok_or_else(|| anyhow!("{}: unknown export kind (use .json, .csv, .ply or .obj)", path.display()))?;

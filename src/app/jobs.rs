@@ -319,7 +319,7 @@ pub fn default_model_dir() -> PathBuf {
 /// — (2) segmentation (the trained network when `assets/models/segment` exists, else the
 /// classical region growing) and (3) pose and type by PPF + ICP — the same function as
 /// `blockscan detect`. Without a catalog only the statistics run.
-pub fn run_pipeline(scene: Arc<Scene>, catalog: Option<Arc<Catalog>>, r: &Reporter) -> Result<JobOutput, JobError> {
+pub fn run_pipeline(scene: Arc<Scene>, catalog: Option<Arc<Catalog>>, types: Option<Vec<String>>, r: &Reporter) -> Result<JobOutput, JobError> {
     use crate::pipeline::{DetectOptions, Segmentation, Stage};
     use std::sync::atomic::AtomicU8;
     const STAGES: usize = 3;
@@ -356,7 +356,7 @@ pub fn run_pipeline(scene: Arc<Scene>, catalog: Option<Arc<Catalog>>, r: &Report
     };
     let options = DetectOptions {
         segmentation,
-        types: None,
+        types,
         model_cache: crate::cli::fit::default_cache_dir(),
         seed: 1,
         min_points: 50,

@@ -45,6 +45,8 @@ pub enum Command {
     SaveSession(PathBuf),
     /// Run the pipeline on the open clouds.
     RunPipeline,
+    /// Detect only these catalog types (empty: all of them).
+    DetectTypes(Vec<String>),
     /// Cancel the running job.
     Cancel,
     /// Select a block, or nothing.
@@ -289,13 +291,24 @@ impl App {
                 Ok(()) => s.log(Level::Info, format!("saved session to {}", p.display())),
                 Err(e) => s.log(Level::Error, format!("{e:#}")),
             },
-            Command::RunPipeline => match s.scene.clone() {
-                Some(scene) => {
+            Command::RunPipeline => match (s.scene.clone(), s.detection_types()) {
+                (Some(scene), Ok(types)) => {
                     let catalog = s.catalog.clone();
-                    self.queue_job("run pipeline", Box::new(move |r| jobs::run_pipeline(scene, catalog, r)))
+                    self.queue_job("run pipeline", Box::new(move |r| jobs::run_pipeline(scene, catalog, types, r)))
                 }
-                None => s.log(Level::Error, "run pipeline: open survey clouds first"),
+                (None, _) => s.log(Level::Error, "run pipeline: open survey clouds first"),
+                (_, Err(e)) => s.log(Level::Error, format!("run pipeline: {e}")),
             },
+            Command::DetectTypes(types) => {
+                let known: Vec<String> = s.catalog.as_ref().map(|c| c.blocks.iter().map(|b| b.name.clone()).collect()).unwrap_or_default();
+                match types.iter().find(|t| !known.contains(t)) {
+                    Some(t) => s.log(Level::Error, format!("detect types: {t:?} is not a type of the open catalog")),
+                    None => {
+                        s.excluded_types = if types.is_empty() { Default::default() } else { known.into_iter().filter(|k| !types.contains(k)).collect() };
+                        s.log(Level::Info, if types.is_empty() { "detect types: all of the catalog".to_string() } else { format!("detect types: {}", types.join(", ")) });
+                    }
+                }
+            }
             Command::Cancel => {
                 self.pending.clear();
                 if let Some(j) = &self.job {

@@ -187,6 +187,23 @@ pub fn top_ui(app: &mut App, ui: &mut egui::Ui) {
                 if ui.add_enabled(app.busy(), egui::Button::new("Cancel")).clicked() {
                     app.commands.push(Command::Cancel);
                 }
+                if let Some(catalog) = app.session.catalog.clone() {
+                    // Stays open while types are ticked (several are often changed at once).
+                    let config = egui::containers::menu::MenuConfig::new().close_behavior(egui::PopupCloseBehavior::CloseOnClickOutside);
+                    egui::containers::menu::SubMenuButton::new("Block types").config(config).ui(ui, |ui| {
+                        ui.label("types placed on this section");
+                        for b in &catalog.blocks {
+                            let mut on = !app.session.excluded_types.contains(&b.name);
+                            if ui.checkbox(&mut on, &b.name).changed() {
+                                if on {
+                                    app.session.excluded_types.remove(&b.name);
+                                } else {
+                                    app.session.excluded_types.insert(b.name.clone());
+                                }
+                            }
+                        }
+                    });
+                }
             });
             ui.separator();
             ui.label("points:");

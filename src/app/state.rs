@@ -57,6 +57,25 @@ pub struct Session {
     pub plan_generation: u64,
     /// Edits since the last autosave.
     pub unsaved_edits: usize,
+    /// Catalog types left out of detection: the types not placed on this section (fewer
+    /// candidates are faster and give fewer wrong types). None left out by default.
+    pub excluded_types: std::collections::BTreeSet<String>,
+}
+
+impl Session {
+    /// The candidate types of detection: `None` for every catalog type, else the catalog's
+    /// types not left out ([`Session::excluded_types`]); an error when all are left out.
+    pub fn detection_types(&self) -> Result<Option<Vec<String>>, String> {
+        let Some(catalog) = &self.catalog else { return Ok(None) };
+        if self.excluded_types.is_empty() {
+            return Ok(None);
+        }
+        let kept: Vec<String> = catalog.blocks.iter().map(|b| b.name.clone()).filter(|n| !self.excluded_types.contains(n)).collect();
+        if kept.is_empty() {
+            return Err("every block type is left out of detection: tick at least one under Pipeline → Block types".to_string());
+        }
+        Ok(Some(kept))
+    }
 }
 
 impl Default for Session {
@@ -73,6 +92,7 @@ impl Default for Session {
             scene_generation: 1,
             plan_generation: 1,
             unsaved_edits: 0,
+            excluded_types: Default::default(),
         }
     }
 }
