@@ -269,6 +269,12 @@ fn detection_can_be_limited_to_the_types_placed_on_the_section() {
     h.apply(&Action::DetectTypes { types: vec!["TP8".into(), "TP4".into()] }).unwrap();
     let types = h.app().session.detection_types().unwrap().unwrap();
     assert_eq!(types, ["TP4", "TP8"], "in catalog order");
+    // The choice is part of the saved session.
+    let dir = tempfile::tempdir().unwrap();
+    let saved = dir.path().join("s.json");
+    h.apply(&Action::SaveSession { path: saved.clone() }).unwrap();
+    let file = blockscan::app::state::SessionFile::read(&saved).unwrap();
+    assert!(file.excluded_types.contains("DL10") && !file.excluded_types.contains("TP4"), "{:?}", file.excluded_types);
     // The menu's ticks are the same setting: untick TP4 and TP8 too, and nothing is left to run.
     h.harness.get_by_label("Pipeline").click();
     h.settle().unwrap();

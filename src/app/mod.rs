@@ -382,6 +382,7 @@ impl App {
         self.session.set_plan(f.plan, f.plan_path);
         self.session.history = f.history;
         self.session.select(f.selection);
+        self.session.excluded_types = f.excluded_types;
         if !inputs.is_empty() {
             self.execute(Command::OpenClouds(inputs));
         }

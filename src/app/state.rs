@@ -242,6 +242,7 @@ impl Session {
             plan: self.plan.clone(),
             history: self.history.clone(),
             selection: self.selection,
+            excluded_types: self.excluded_types.clone(),
         }
     }
 }
@@ -275,6 +276,9 @@ pub struct SessionFile {
     /// The selected block.
     #[serde(default)]
     pub selection: Option<u32>,
+    /// Catalog types left out of detection ([`Session::excluded_types`]).
+    #[serde(default)]
+    pub excluded_types: std::collections::BTreeSet<String>,
 }
 
 impl SessionFile {
