@@ -52,7 +52,7 @@ fn a_real_window_loads_the_sample_runs_the_pipeline_and_exports() {
     let log: Vec<&str> = r["log"].as_array().unwrap().iter().filter_map(|l| l.as_str()).collect();
     assert!(log.iter().any(|l| l.starts_with("pipeline finished")), "{log:#?}");
     assert!(log.iter().any(|l| l.starts_with("detect: ")), "the real detection ran: {log:#?}");
-    assert!(log.iter().any(|l| *l == "detect types: TP4, TP8"), "{log:#?}");
+    assert!(log.contains(&"detect types: TP4, TP8"), "{log:#?}");
     let plan = blockscan::plan::read_plan(&export).unwrap();
     assert_eq!(plan.block(5).unwrap().type_name, "TP8");
     // The exported plan is the pipeline's (one undoable step replaced the opened plan), edited.
