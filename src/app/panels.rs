@@ -414,11 +414,16 @@ pub fn left_ui(app: &mut App, ui: &mut egui::Ui) {
                     .horizontal(|ui| {
                         let mut clicked = false;
                         for (k, text) in cells.into_iter().enumerate() {
-                            let mut t = egui::RichText::new(text);
                             if k == 6 {
-                                t = t.color(egui::Color32::from_rgb(240, 150, 90));
+                                // The checks take the rest of the row, cut to fit (whole on hover and in the
+                                // inspector): a long list would otherwise widen the panel over the view.
+                                let t = egui::RichText::new(&text).color(egui::Color32::from_rgb(240, 150, 90));
+                                let cell = egui::Button::selectable(selected, t).truncate();
+                                let r = ui.add_sized([ui.available_width().max(W[k]), row_h - 2.0], cell);
+                                clicked |= if text.is_empty() { r } else { r.on_hover_text(text) }.clicked();
+                                continue;
                             }
-                            clicked |= ui.add_sized([W[k], row_h - 2.0], egui::Button::selectable(selected, t)).clicked();
+                            clicked |= ui.add_sized([W[k], row_h - 2.0], egui::Button::selectable(selected, egui::RichText::new(text))).clicked();
                         }
                         clicked
                     })
