@@ -15,5 +15,6 @@ run --screenshot screenshots/sample_types.png
 run --script screenshots/scripts/table_selected.json --screenshot screenshots/table_selected.png
 run --script screenshots/scripts/fitness.json --screenshot screenshots/fitness.png
 run --script screenshots/scripts/distance.json --screenshot screenshots/distance.png
+run --script screenshots/scripts/block_types.json --screenshot screenshots/block_types.png
 run --script screenshots/scripts/edit.json
 echo "wrote screenshots/*.png"
