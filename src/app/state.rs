@@ -62,22 +62,6 @@ pub struct Session {
     pub excluded_types: std::collections::BTreeSet<String>,
 }
 
-impl Session {
-    /// The candidate types of detection: `None` for every catalog type, else the catalog's
-    /// types not left out ([`Session::excluded_types`]); an error when all are left out.
-    pub fn detection_types(&self) -> Result<Option<Vec<String>>, String> {
-        let Some(catalog) = &self.catalog else { return Ok(None) };
-        if self.excluded_types.is_empty() {
-            return Ok(None);
-        }
-        let kept: Vec<String> = catalog.blocks.iter().map(|b| b.name.clone()).filter(|n| !self.excluded_types.contains(n)).collect();
-        if kept.is_empty() {
-            return Err("every block type is left out of detection: tick at least one under Pipeline → Block types".to_string());
-        }
-        Ok(Some(kept))
-    }
-}
-
 impl Default for Session {
     fn default() -> Self {
         Session {
@@ -98,6 +82,20 @@ impl Default for Session {
 }
 
 impl Session {
+    /// The candidate types of detection: `None` for every catalog type, else the catalog's
+    /// types not left out ([`Session::excluded_types`]); an error when all are left out.
+    pub fn detection_types(&self) -> Result<Option<Vec<String>>, String> {
+        let Some(catalog) = &self.catalog else { return Ok(None) };
+        if self.excluded_types.is_empty() {
+            return Ok(None);
+        }
+        let kept: Vec<String> = catalog.blocks.iter().map(|b| b.name.clone()).filter(|n| !self.excluded_types.contains(n)).collect();
+        if kept.is_empty() {
+            return Err("every block type is left out of detection: tick at least one under Pipeline → Block types".to_string());
+        }
+        Ok(Some(kept))
+    }
+
     /// Adds a log line.
     pub fn log(&mut self, level: Level, text: impl Into<String>) {
         self.log.push(LogLine { level, text: text.into() });
