@@ -558,9 +558,12 @@ fn has_bigger_type(models: &[&PoseModel], f: &Fitted) -> bool {
 /// of the `alternatives` fitted on the wider ball around it, those of a bigger type of its
 /// family are polished, and the one with the most [`Survey::evidence`] replaces `f` when
 /// that is more than `f`'s own, at most [`BIGGER_MAX_OTHERS_SHARE`] of its explained
-/// points are other blocks' (`labels`), and it shows neither observed surface inside nor
-/// free space. It keeps `f`'s id.
-fn bigger_fit(survey: &Survey, models: &[&PoseModel], f: &Fitted, alternatives: Vec<Fitted>, labels: &[i32], p: &RefineParams) -> Option<Fitted> {
+/// points are other blocks' (`labels`), it shows neither observed surface inside nor
+/// free space, and step 2 would not drop it as ground or as too little called block
+/// (`foreground`): such a replacement used to take a right block with it (a TP4 0.05 m
+/// from the truth replaced by a TP8 whose thinner-looking points were judged flat). It
+/// keeps `f`'s id.
+fn bigger_fit(survey: &Survey, models: &[&PoseModel], f: &Fitted, alternatives: Vec<Fitted>, labels: &[i32], foreground: &[bool], p: &RefineParams) -> Option<Fitted> {
     let current = models.get(f.model)?;
     let (own, own_inside) = survey.explained_and_inside(current, f.rotation(), f.position(), p);
     let mut best: Option<(Fitted, f32)> = None;
@@ -575,6 +578,11 @@ fn bigger_fit(survey: &Survey, models: &[&PoseModel], f: &Fitted, alternatives: 
         let others = e.iter().filter(|(i, _)| labels.get(*i as usize).is_some_and(|&l| l >= 0 && l != f.id)).count();
         let evidence = survey.evidence(&e, inside, p);
         if evidence <= bar || !p.inside_allowed(inside, e.len()) || others as f32 > BIGGER_MAX_OTHERS_SHARE * e.len() as f32 || survey.free_space_share(m, y.rotation(), y.position(), p) > p.max_free_space {
+            continue;
+        }
+        // A replacement that step 2 would drop as ground would take the block with it.
+        let called = called_block(&e, foreground);
+        if p.ground_like(thickness(e.iter().map(|&(i, _)| survey.points[i as usize])) / m.diameter, called, e.len()) || !p.foreground_enough(called, e.len()) {
             continue;
         }
         y.id = f.id;
@@ -618,7 +626,7 @@ fn bigger_fits(
             wider.push((f, ball));
         }
     }
-    wider.par_iter().filter_map(|(f, pts)| bigger_fit(survey, models, f, refit(pts, f.id), labels, p).map(|y| (f.id, y))).collect()
+    wider.par_iter().filter_map(|(f, pts)| bigger_fit(survey, models, f, refit(pts, f.id), labels, foreground, p).map(|y| (f.id, y))).collect()
 }
 
 /// The larger of the shares of `a`'s model points inside `b`'s posed solid and of `b`'s
