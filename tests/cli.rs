@@ -75,6 +75,34 @@ fn a_bad_file_gives_a_clear_error_and_a_failing_exit_code() {
 }
 
 #[test]
+fn detect_without_types_screens_the_catalog_on_the_largest_segments() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let plan_path = dir.path().join("plan.json");
+    let out = blockscan()
+        .current_dir(root())
+        .args(["detect", "assets/samples/sample_uav.ply", "assets/samples/sample_mbes.xyz", "--out"])
+        .arg(&plan_path)
+        .output()
+        .expect("run");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    // The sample holds TP4 and TP8 only; the catalog has seven types.
+    assert!(stdout.contains("types screened on the") && stdout.contains(": TP4, TP8 (votes:"), "{stdout}");
+    let plan = blockscan::plan::read_plan(&plan_path).expect("plan");
+    assert!(plan.blocks.len() >= 25, "{} blocks", plan.blocks.len());
+    assert!(plan.blocks.iter().all(|b| b.type_name == "TP4" || b.type_name == "TP8"));
+    // Screening is for when no types are named: both at once is refused.
+    let out = blockscan()
+        .current_dir(root())
+        .args(["detect", "assets/samples/sample_uav.ply", "--types", "TP4", "--all-types", "--out"])
+        .arg(&plan_path)
+        .output()
+        .expect("run");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--all-types"));
+}
+
+#[test]
 fn detect_runs_the_whole_job_on_the_sample() {
     let dir = tempfile::tempdir().expect("tmp");
     let plan_path = dir.path().join("plan.json");

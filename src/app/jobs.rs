@@ -357,6 +357,7 @@ pub fn run_pipeline(scene: Arc<Scene>, catalog: Option<Arc<Catalog>>, types: Opt
     let options = DetectOptions {
         segmentation,
         types,
+        screen_types: true,
         model_cache: crate::cli::fit::default_cache_dir(),
         seed: 1,
         min_points: 50,
@@ -383,6 +384,9 @@ pub fn run_pipeline(scene: Arc<Scene>, catalog: Option<Arc<Catalog>>, types: Opt
         d.times.models.as_secs_f64(),
         d.times.pose.as_secs_f64()
     ));
+    if let Some(screen) = &d.screen {
+        r.log(screen.summary().replace("--types or --all-types to choose", "Pipeline ▸ Block types to choose"));
+    }
     for s in d.skipped.iter().take(20) {
         r.log(format!("  skipped: {s}"));
     }

@@ -164,6 +164,7 @@ pub fn run(args: DetectBench) -> Result<()> {
     let options = DetectOptions {
         segmentation,
         types: Some(args.types.clone()),
+        screen_types: false,
         model_cache: args.cache.clone().unwrap_or_else(super::fit::default_cache_dir),
         seed: 1,
         min_points: 50,

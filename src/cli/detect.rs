@@ -28,9 +28,14 @@ pub struct DetectArgs {
     /// Block catalog.
     #[arg(long, default_value = "assets/blocks/catalog.toml")]
     pub catalog: PathBuf,
-    /// Candidate types, comma-separated (default: every type of the catalog).
+    /// Candidate types, comma-separated (default: the catalog's types found on the largest
+    /// segments, see `--all-types`).
     #[arg(long, value_delimiter = ',')]
     pub types: Option<Vec<String>>,
+    /// Without `--types`: every catalog type a candidate for every block, no screening
+    /// (slower, and partly seen blocks are more often given a wrong type).
+    #[arg(long, conflicts_with = "types")]
+    pub all_types: bool,
     /// The plan to write (JSON; `.csv` writes the CSV form).
     #[arg(long)]
     pub out: PathBuf,
@@ -87,6 +92,7 @@ pub fn run(args: DetectArgs) -> Result<()> {
     let options = DetectOptions {
         segmentation: segmentation(&args),
         types: args.types.clone(),
+        screen_types: !args.all_types,
         model_cache: args.cache.clone().unwrap_or_else(default_cache_dir),
         seed: args.seed,
         min_points: 50,
@@ -139,6 +145,9 @@ pub fn run(args: DetectArgs) -> Result<()> {
         found.skipped.len(),
         args.out.display()
     );
+    if let Some(screen) = &found.screen {
+        println!("{}", screen.summary());
+    }
     println!(
         "time: read {read_s:.2} s, segment {:.2} s, PPF models {:.2} s, pose + type {:.2} s, refine {:.2} s, total {:.2} s",
         found.times.segment.as_secs_f64(),

@@ -64,6 +64,7 @@ pub struct FitArgs {
 }
 
 /// One segment to fit.
+#[derive(Clone, Debug)]
 pub struct Segment {
     /// Instance id (the plan block id).
     pub id: i32,

@@ -5,6 +5,7 @@
 //! labels. Stages report progress and stop at the next check when `cancel` is set.
 
 pub mod refine;
+pub mod screen;
 pub mod snap;
 
 use crate::catalog::Catalog;
@@ -52,6 +53,9 @@ pub struct DetectOptions {
     pub segmentation: Segmentation,
     /// Candidate types (all catalog types when `None`).
     pub types: Option<Vec<String>>,
+    /// With `types` `None`: screen the catalog's types on the largest segments first and
+    /// fit only those found ([`screen`]); else every type is a candidate for every block.
+    pub screen_types: bool,
     /// Where PPF models are cached.
     pub model_cache: PathBuf,
     /// Seed of every random choice.
@@ -98,6 +102,8 @@ pub struct Detection {
     pub skipped: Vec<String>,
     /// Time per stage.
     pub times: DetectTimes,
+    /// The type screening, when it ran.
+    pub screen: Option<screen::TypeScreen>,
 }
 
 /// Every point of a scene (clouds in order, scene-local) with its sensor code (0 UAV,
@@ -204,10 +210,15 @@ pub fn detect(
     let model_params = ModelParams::default();
     let models = load_models(catalog, options.types.as_deref(), &model_params, &options.model_cache)?;
     let models_time = t.elapsed();
-    let candidates: Vec<&crate::pose::PoseModel> = models.iter().collect();
+    let all: Vec<&crate::pose::PoseModel> = models.iter().collect();
     let t = Instant::now();
     progress(Stage::Pose, 0.0);
     let fit_options = FitOptions { seed: options.seed, noise: None, min_points: options.min_points, model: model_params, references: None };
+    let screen = (options.types.is_none() && options.screen_types && all.len() > 2).then(|| screen::screen_types(&segments, &all, &fit_options, &|t| catalog.get(t).map(|b| (b.family.clone(), b.diameter))));
+    let candidates: Vec<&crate::pose::PoseModel> = match &screen {
+        Some(s) if !s.kept.is_empty() => all.iter().copied().filter(|m| s.kept.contains(&m.type_name)).collect(),
+        _ => all.clone(),
+    };
     let (fits, _) = fit_all(&segments, &candidates, &fit_options, false);
     progress(Stage::Pose, 1.0);
     let pose_time = t.elapsed() + normals_time;
@@ -326,5 +337,6 @@ pub fn detect(
         segments: segments.len(),
         skipped,
         times: DetectTimes { segment: segment_time, models: models_time, pose: pose_time, refine: refine_time },
+        screen,
     })
 }
