@@ -385,7 +385,7 @@ pub fn run_pipeline(scene: Arc<Scene>, catalog: Option<Arc<Catalog>>, types: Opt
         d.times.pose.as_secs_f64()
     ));
     if let Some(screen) = &d.screen {
-        r.log(screen.summary().replace("--types or --all-types to choose", "Pipeline ▸ Block types to choose"));
+        r.log(screen.summary("Pipeline ▸ Block types to choose"));
     }
     for s in d.skipped.iter().take(20) {
         r.log(format!("  skipped: {s}"));

@@ -146,7 +146,7 @@ pub fn run(args: DetectArgs) -> Result<()> {
         args.out.display()
     );
     if let Some(screen) = &found.screen {
-        println!("{}", screen.summary());
+        println!("{}", screen.summary("--types or --all-types to choose"));
     }
     println!(
         "time: read {read_s:.2} s, segment {:.2} s, PPF models {:.2} s, pose + type {:.2} s, refine {:.2} s, total {:.2} s",

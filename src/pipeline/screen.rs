@@ -38,12 +38,13 @@ pub struct TypeScreen {
 }
 
 impl TypeScreen {
-    /// One line for logs: the types kept, the votes, what was left out.
-    pub fn summary(&self) -> String {
+    /// One line for logs: the types kept, the votes, what was left out; `how_to_choose`
+    /// tells the reader how to name the types instead.
+    pub fn summary(&self, how_to_choose: &str) -> String {
         let votes: Vec<String> = self.votes.iter().filter(|(_, v)| *v > 0).map(|(t, v)| format!("{t} {v}")).collect();
         let dropped = self.votes.len() - self.kept.len();
         format!(
-            "types screened on the {} largest segments: {} (votes: {}; {dropped} type(s) left out; --types or --all-types to choose)",
+            "types screened on the {} largest segments: {} (votes: {}; {dropped} type(s) left out; {how_to_choose})",
             self.screened,
             self.kept.join(", "),
             if votes.is_empty() { "none".to_string() } else { votes.join(", ") }
