@@ -7,7 +7,8 @@
 //!    found from part of its points (a segment cut short or merged with a neighbour) ends
 //!    on all of them; then each other candidate type is tried from that pose and takes
 //!    over when it explains clearly more ([`retype`]).
-//! 2. Blocks are accepted best first (fitness × explained points). A block with much of
+//! 2. Blocks are accepted best first: by the evidence of the points no block accepted
+//!    before explains ([`Survey::evidence`]; ties by fitness × explained points). A block with much of
 //!    its surface in observed free space (above the highest survey point around it) is a
 //!    wrong pose and is dropped; so is a block whose points are mostly explained by blocks
 //!    already accepted (a duplicate: a block split into two segments gives two fits), and
@@ -689,6 +690,13 @@ struct Judged {
     thickness: f32,
 }
 
+/// [`Survey::evidence`] of the block's explained points that no accepted block explains
+/// (`taken`), less the penalty of the points inside it: what accepting it adds.
+fn untaken_evidence(survey: &Survey, j: &Judged, taken: &[bool], p: &RefineParams) -> f32 {
+    let close: f32 = j.explained.iter().filter(|(i, _)| !taken.get(*i as usize).copied().unwrap_or(false)).map(|&(i, d)| 1.0 - (d / survey.tolerance(i as usize, p)).powi(2)).sum();
+    close - RETYPE_INSIDE_PENALTY * j.inside as f32
+}
+
 /// One round of steps 1–3: polishes, removes duplicates, assigns points. Returns the
 /// accepted blocks and the label (block id) per point.
 /// `foreground` loses the points of fits found to be ground (flat), so that later rounds
@@ -739,12 +747,23 @@ fn assign(
     let mut best: Vec<(f32, i32)> = vec![(f32::INFINITY, -1); n];
     let mut taken = vec![false; n];
     let mut accepted = Vec::new();
-    for k in order {
-        let j = judged_of[k];
-        let e = &j.explained;
-        if e.len() < p.min_points {
+    // Best first by the evidence of the points no accepted block explains yet (a lazy
+    // greedy: that evidence only falls as blocks are accepted, so a block whose
+    // recomputed value still beats every other's last value is the best).
+    let rank: Vec<usize> = order.into_iter().filter(|&k| judged_of[k].explained.len() >= p.min_points).collect();
+    let mut bound: Vec<f32> = rank.iter().map(|&k| untaken_evidence(survey, judged_of[k], &taken, p)).collect();
+    let mut open = vec![true; rank.len()];
+    loop {
+        let Some(r) = (0..rank.len()).filter(|&r| open[r]).reduce(|a, b| if bound[b] > bound[a] { b } else { a }) else { break };
+        let now = untaken_evidence(survey, judged_of[rank[r]], &taken, p);
+        if now < bound[r] {
+            bound[r] = now;
             continue;
         }
+        open[r] = false;
+        let k = rank[r];
+        let j = judged_of[k];
+        let e = &j.explained;
         let called = called_block(e, foreground);
         if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
             let w = blocks[k].position();
