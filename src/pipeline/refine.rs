@@ -753,8 +753,7 @@ fn assign(
     let rank: Vec<usize> = order.into_iter().filter(|&k| judged_of[k].explained.len() >= p.min_points).collect();
     let mut bound: Vec<f32> = rank.iter().map(|&k| untaken_evidence(survey, judged_of[k], &taken, p)).collect();
     let mut open = vec![true; rank.len()];
-    loop {
-        let Some(r) = (0..rank.len()).filter(|&r| open[r]).reduce(|a, b| if bound[b] > bound[a] { b } else { a }) else { break };
+    while let Some(r) = (0..rank.len()).filter(|&r| open[r]).reduce(|a, b| if bound[b] > bound[a] { b } else { a }) {
         let now = untaken_evidence(survey, judged_of[rank[r]], &taken, p);
         if now < bound[r] {
             bound[r] = now;
