@@ -307,8 +307,8 @@ impl<'a> Survey<'a> {
     /// point weighs by how close it lies (1 − (d / tolerance)²), and each point observed
     /// inside the solid takes [`RETYPE_INSIDE_PENALTY`] away (surface cannot be seen inside
     /// a block; a too-big type swallows its neighbours' surface).
-    pub fn evidence(&self, explained: &[(u32, f32)], inside: usize, p: &RefineParams) -> f32 {
-        let close: f32 = explained.iter().map(|&(i, d)| 1.0 - (d / self.tolerance(i as usize, p)).powi(2)).sum();
+    pub fn evidence<'e>(&self, explained: impl IntoIterator<Item = &'e (u32, f32)>, inside: usize, p: &RefineParams) -> f32 {
+        let close: f32 = explained.into_iter().map(|&(i, d)| 1.0 - (d / self.tolerance(i as usize, p)).powi(2)).sum();
         close - RETYPE_INSIDE_PENALTY * inside as f32
     }
 
@@ -693,8 +693,7 @@ struct Judged {
 /// [`Survey::evidence`] of the block's explained points that no accepted block explains
 /// (`taken`), less the penalty of the points inside it: what accepting it adds.
 fn untaken_evidence(survey: &Survey, j: &Judged, taken: &[bool], p: &RefineParams) -> f32 {
-    let close: f32 = j.explained.iter().filter(|(i, _)| !taken.get(*i as usize).copied().unwrap_or(false)).map(|&(i, d)| 1.0 - (d / survey.tolerance(i as usize, p)).powi(2)).sum();
-    close - RETYPE_INSIDE_PENALTY * j.inside as f32
+    survey.evidence(j.explained.iter().filter(|(i, _)| !taken.get(*i as usize).copied().unwrap_or(false)), j.inside, p)
 }
 
 /// One round of steps 1–3: polishes, removes duplicates, assigns points. Returns the
