@@ -319,3 +319,28 @@ fn of_two_blocks_that_run_into_each_other_the_better_one_stays() {
     assert_eq!(kept(&RefineParams { max_penetration: 1.0, ..RefineParams::default() }), 2);
     assert_eq!(kept(&RefineParams::default()), 1);
 }
+
+/// Beams: a block floating just over a seabed seen from a transducer above stands in the
+/// water the soundings under it were measured through, which says it is not there; a
+/// transducer between the seabed and the block says nothing about it, nor does a survey
+/// without beams.
+#[test]
+fn beams_refute_a_block_standing_in_the_water_they_crossed() {
+    let catalog = shipped_catalog();
+    let model = PoseModel::build(catalog.get("TP4").unwrap(), &ModelParams::default()).unwrap();
+    let points: Vec<Vec3> = (0..80).flat_map(|i| (0..80).map(move |j| Vec3::new(i as f32 * 0.05 - 2.0, j as f32 * 0.05 - 2.0, 0.0))).collect();
+    let mbes = vec![1; points.len()];
+    let lowest = model.points.iter().map(|q| q.z).fold(f32::INFINITY, f32::min);
+    // Its lowest point 0.2 m over the seabed: nothing within tolerance, nothing inside.
+    let at = DVec3::new(0.0, 0.0, (0.2 - lowest) as f64);
+    let p = RefineParams::default();
+    let plain = Survey::new(&points, &mbes).unwrap();
+    assert_eq!(plain.explained_and_inside(&model, DMat3::IDENTITY, at, &p), (Vec::new(), 0));
+    let up = vec![Vec3::new(0.0, 0.0, 5.0); points.len()];
+    let (explained, inside, crossed) = Survey::new(&points, &mbes).unwrap().with_beams(&up).explained_inside_crossed(&model, DMat3::IDENTITY, at, &p);
+    assert!(explained.is_empty() && inside == 0);
+    assert!(crossed > 100, "{crossed} soundings seen through the block");
+    assert_eq!(Survey::new(&points, &mbes).unwrap().with_beams(&up).explained_and_inside(&model, DMat3::IDENTITY, at, &p).1, crossed);
+    let short = vec![Vec3::new(0.0, 0.0, 0.15); points.len()];
+    assert_eq!(Survey::new(&points, &mbes).unwrap().with_beams(&short).explained_inside_crossed(&model, DMat3::IDENTITY, at, &p).2, 0);
+}

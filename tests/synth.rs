@@ -180,3 +180,42 @@ fn the_bundled_sample_is_what_its_command_makes() {
         assert!(made == shipped, "{f} differs from what its command makes: regenerate with scripts/make_sample.sh");
     }
 }
+
+/// MBES soundings carry the vector to their transducer (the water level less the draft),
+/// UAV points none, and no sounding's beam runs through a block of the scene: what
+/// refinement's beam test assumes holds for the simulated surveys.
+#[test]
+fn mbes_beams_run_from_the_transducer_through_water() {
+    use blockscan::cloud::Sensor;
+    use blockscan::pipeline::refine::{RefineParams, Survey};
+    use blockscan::pose::{ModelParams, PoseModel};
+    let cat = catalog();
+    let cfg = config(20, Placement::Random);
+    let scene = make_scene(&cat, &cfg, 11).expect("scene");
+    let transducer_z = (cfg.profile.water_level_m - cfg.profile.mbes.draft_m) as f32;
+    let mbes: Vec<_> = scene.points.iter().filter(|p| p.sensor == Sensor::Mbes).collect();
+    assert!(mbes.len() > 1000, "{} soundings", mbes.len());
+    for p in &mbes {
+        assert!(((p.point + p.to_sensor).z - transducer_z).abs() < 1e-3, "a beam ends at {:?}", p.point + p.to_sensor);
+    }
+    assert!(scene.points.iter().filter(|p| p.sensor == Sensor::Uav).all(|p| p.to_sensor == glam::Vec3::ZERO));
+
+    let points: Vec<glam::Vec3> = scene.points.iter().map(|p| p.point).collect();
+    let sensor: Vec<i32> = scene.points.iter().map(|p| p.sensor.code()).collect();
+    let beams: Vec<glam::Vec3> = scene.points.iter().map(|p| p.to_sensor).collect();
+    let survey = Survey::new(&points, &sensor).expect("survey").with_beams(&beams);
+    let plan = scene.truth_plan(&cat, "catalog.toml", glam::DVec3::ZERO);
+    let mut models = std::collections::HashMap::new();
+    let (mut seen, mut crossed) = (0, 0);
+    for b in &plan.blocks {
+        let model = models
+            .entry(b.type_name.clone())
+            .or_insert_with(|| PoseModel::build(cat.get(&b.type_name).expect("type"), &ModelParams::default()).expect("model"));
+        let (explained, _, c) = survey.explained_inside_crossed(model, b.rotation_matrix(), b.position_vec(), &RefineParams::default());
+        seen += explained.iter().filter(|(i, _)| sensor[*i as usize] == 1).count();
+        crossed += c;
+    }
+    assert!(seen > 500, "{seen} soundings on the blocks");
+    // Spikes (1 %) pushed along the beam behind a surface are the only ones crossing.
+    assert!(crossed * 50 <= seen, "{crossed} soundings seen through a block (of {seen} on blocks)");
+}

@@ -182,6 +182,12 @@ pub struct Field {
     pub values: FieldValues,
 }
 
+/// Names of the optional per-point fields holding the vector from a point back along the
+/// beam that measured it to the sensor (x, y, z; m): MBES soundings exported with their beam
+/// geometry (the transducer's position at the ping less the sounding's). Zero, or absent,
+/// where unknown.
+pub const BEAM_FIELDS: [&str; 3] = ["beam_x", "beam_y", "beam_z"];
+
 /// One survey file's points, relative to the scene origin.
 #[derive(Clone, Debug)]
 pub struct Cloud {
@@ -234,6 +240,17 @@ impl Cloud {
     /// The field with this name.
     pub fn field(&self, name: &str) -> Option<&Field> {
         self.fields.iter().find(|f| f.name == name)
+    }
+
+    /// The beam vector of point `i` ([`BEAM_FIELDS`]); `None` where the cloud has no such
+    /// fields or the point's is zero or not finite.
+    pub fn beam(&self, i: usize) -> Option<Vec3> {
+        let mut v = [0.0f32; 3];
+        for (axis, name) in BEAM_FIELDS.iter().enumerate() {
+            v[axis] = self.field(name)?.values.get_f64(i)? as f32;
+        }
+        let v = Vec3::from_array(v);
+        (v.is_finite() && v != Vec3::ZERO).then_some(v)
     }
 
     /// Names of all per-point properties, coordinates first (`x y z nx ny nz red green blue ...`).

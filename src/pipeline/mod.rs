@@ -121,6 +121,15 @@ pub fn survey_points(scene: &Scene) -> (Vec<Vec3>, Vec<i32>) {
     (points, sensor)
 }
 
+/// Every point's beam vector ([`crate::cloud::Cloud::beam`]; zero where unknown), in the
+/// order of [`survey_points`]; empty when no cloud carries beams.
+pub fn survey_beams(scene: &Scene) -> Vec<Vec3> {
+    if !scene.clouds.iter().any(|c| c.field(crate::cloud::BEAM_FIELDS[0]).is_some()) {
+        return Vec::new();
+    }
+    scene.clouds.iter().flat_map(|c| (0..c.len()).map(move |i| c.beam(i).unwrap_or(Vec3::ZERO))).collect()
+}
+
 /// The sensor of most of the points `idx` (ties: UAV before MBES before other).
 fn majority_sensor(idx: &[u32], sensor: &[i32]) -> Sensor {
     let mut counts = [0usize; 3];
@@ -138,6 +147,11 @@ fn majority_sensor(idx: &[u32], sensor: &[i32]) -> Sensor {
 
 /// Poses per type a refinement ball's fit offers ([`crate::pose::fit_segment_alternatives`]).
 pub const BALL_ALTERNATIVES: usize = 4;
+
+/// … where the soundings carry their beams: the beams refute more of the wrong poses, so
+/// more can be offered (four MBES-mostly sets: detection 95.5 / 84.1 → 95.5 / 85.3 %;
+/// without beams 8 lost precision, 94.1 / 84.8 → 92.2 / 84.3).
+pub const BALL_ALTERNATIVES_WITH_BEAMS: usize = 8;
 
 /// Runs segmentation and pose on a scene. `progress(stage, share)` is called as work
 /// goes; `cancel` makes it return an error at the next stage boundary or tile.
@@ -245,7 +259,9 @@ pub fn detect(
     }
 
     let t = Instant::now();
-    let survey = refine::Survey::new(&points, &sensor);
+    let beams = survey_beams(scene);
+    let survey = refine::Survey::new(&points, &sensor).map(|s| s.with_beams(&beams));
+    let ball_alternatives = if beams.is_empty() { BALL_ALTERNATIVES } else { BALL_ALTERNATIVES_WITH_BEAMS };
     let fitted = match (&options.refine, &survey) {
         (Some(params), Some(survey)) => {
             progress(Stage::Refine, 0.0);
@@ -258,7 +274,7 @@ pub fn detect(
                 fp.model = model_params;
                 let seed = options.seed ^ (id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
                 let (pts, normals) = normals_of(idx);
-                let Ok(mut alternatives) = crate::pose::fit_segment_alternatives(&pts, Some(&normals), &candidates, &fp, seed, BALL_ALTERNATIVES) else { return Vec::new() };
+                let Ok(mut alternatives) = crate::pose::fit_segment_alternatives(&pts, Some(&normals), &candidates, &fp, seed, ball_alternatives) else { return Vec::new() };
                 // The fit's own choice (the type that scores best, its best pose) first.
                 if let Some(own) = alternatives.first().and_then(|a| crate::pose::classify::best_type(&a.fits))
                     && let Some(k) = alternatives.iter().position(|a| a.best == own)

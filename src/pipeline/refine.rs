@@ -12,7 +12,10 @@
 //!    its surface in observed free space (above the highest survey point around it) is a
 //!    wrong pose and is dropped; so is a block whose points are mostly explained by blocks
 //!    already accepted (a duplicate: a block split into two segments gives two fits), and
-//!    one that runs into the solid of a block already accepted.
+//!    one that runs into the solid of a block already accepted. Where the soundings carry
+//!    their beams (the vector to the transducer, [`crate::cloud::BEAM_FIELDS`]), a sounding
+//!    whose beam runs through a block's solid counts as observed inside it, in every test
+//!    and evidence: the block would have hidden it.
 //! 3. Every point goes to the accepted block whose surface is nearest, within tolerance.
 //! 4. Each piece of a segment left unexplained (per plan cell of half the largest block
 //!    diameter) seeds a ball of that radius of unexplained points, fitted once — a second block hidden in a merged segment, or
@@ -140,7 +143,16 @@ pub struct RefineParams {
     pub max_penetration: f32,
     /// … depth (× the diameter of the block entered) beyond which a point is inside.
     pub penetration_depth_rel: f32,
+    /// Where the survey carries beam vectors, a point whose beam runs through a block's
+    /// solid from this many tolerances off the point on counts as inside it (the sensor
+    /// could not have seen it through the block); the first stretch is left to noise and
+    /// footprint blur.
+    pub beam_start_tolerances: f32,
 }
+
+/// Step of marching a beam through a block, × the block's diameter (the cell of its
+/// surface grid).
+pub const BEAM_STEP_REL: f32 = 1.0 / 32.0;
 
 impl RefineParams {
     /// Whether `inside` points within a block's solid are few enough beside its
@@ -165,7 +177,7 @@ impl RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, rehypothesise_bigger: true, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5, max_penetration: 0.1, penetration_depth_rel: 0.04 }
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, rehypothesise_bigger: true, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5, max_penetration: 0.1, penetration_depth_rel: 0.04, beam_start_tolerances: 2.0 }
     }
 }
 
@@ -185,6 +197,9 @@ pub struct Survey<'a> {
     pub points: &'a [Vec3],
     /// Sensor code per point (0 UAV, 1 MBES).
     pub sensor: &'a [i32],
+    /// Vector from each point back along its beam to the sensor, zero where unknown
+    /// ([`Survey::with_beams`]); empty when the survey carries none.
+    beams: &'a [Vec3],
     tree: ImmutableKdTree<f32, 3>,
     /// Highest point per plan cell of [`TOP_CELL_M`] (z, and whether it is an MBES
     /// sounding): the observed top surface.
@@ -210,7 +225,38 @@ impl<'a> Survey<'a> {
                 *z = (p.z, sensor.get(i) == Some(&1));
             }
         }
-        Some(Survey { points, sensor, tree, top })
+        Some(Survey { points, sensor, beams: &[], tree, top })
+    }
+
+    /// The survey with each point's beam vector (from the point to the sensor; zero where
+    /// unknown): the water a sounding's beam passed through is free, so a posed block
+    /// whose solid that beam crosses is not there ([`Self::explained_and_inside`]).
+    pub fn with_beams(self, beams: &'a [Vec3]) -> Survey<'a> {
+        Survey { beams, ..self }
+    }
+
+    /// Whether a beam (model frame: from the point at `x` along the unit `beam` to the
+    /// sensor `length` away) runs through the solid, deeper than `tol`, between `start` from
+    /// the point and where it leaves the sphere of `radius` around the model origin; marched
+    /// at `step`.
+    #[allow(clippy::too_many_arguments)]
+    fn beam_crosses(model: &PoseModel, x: Vec3, beam: Vec3, length: f32, radius: f32, tol: f32, start: f32, step: f32) -> bool {
+        // |x + t·beam|² = radius², beam of unit length.
+        let b = x.dot(beam);
+        let disc = b * b - (x.length_squared() - radius * radius);
+        if disc <= 0.0 {
+            return false;
+        }
+        let root = disc.sqrt();
+        let (enter, exit) = (-b - root, (-b + root).min(length));
+        let mut t = enter.max(start);
+        while t < exit {
+            if matches!(model.surface.side(x + beam * t, tol), Side::Inside) {
+                return true;
+            }
+            t += step;
+        }
+        false
     }
 
     /// Share of the posed model's surface samples that lie in observed free space: more
@@ -316,23 +362,42 @@ impl<'a> Survey<'a> {
     /// the tolerance: observed surface inside a block means the block is not there (a fit
     /// sunk into the ground or spanning two blocks).
     pub fn explained_and_inside(&self, model: &PoseModel, rotation: DMat3, position: DVec3, p: &RefineParams) -> (Vec<(u32, f32)>, usize) {
+        let (out, inside, crossed) = self.explained_inside_crossed(model, rotation, position, p);
+        (out, inside + crossed)
+    }
+
+    /// [`Self::explained`], the points inside the solid, and the points outside it whose beam crosses it.
+    pub fn explained_inside_crossed(&self, model: &PoseModel, rotation: DMat3, position: DVec3, p: &RefineParams) -> (Vec<(u32, f32)>, usize, usize) {
         let reach = 0.5 * model.diameter + p.mbes_tolerance_m.max(p.uav_tolerance_m);
         let rt = rotation.transpose();
         let found = self.tree.query(&position.as_vec3().to_array()).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();
-        let mut inside = 0;
+        let (mut inside, mut crossed) = (0, 0);
         let mut out = Vec::new();
+        let rt32 = rt.as_mat3();
+        let radius = if self.beams.is_empty() { 0.0 } else { model.points.iter().map(|q| q.length()).fold(0.0, f32::max) };
+        let step = model.diameter * BEAM_STEP_REL;
         for n in &found {
             let i = n.item as usize;
             let tol = self.tolerance(i, p);
             let x = (rt * (self.points[i].as_dvec3() - position)).as_vec3();
-            match model.surface.side(x, tol) {
-                Side::Within(d) => out.push((i as u32, d)),
-                Side::Inside => inside += 1,
-                Side::Outside => {}
+            let side = model.surface.side(x, tol);
+            if matches!(side, Side::Inside) {
+                inside += 1;
+                continue;
+            }
+            // A point whose beam ran through the solid could not have been seen.
+            let beam = self.beams.get(i).copied().unwrap_or(Vec3::ZERO);
+            let length = beam.length();
+            if length > 0.0 && Self::beam_crosses(model, x, rt32 * (beam / length), length, radius, tol, p.beam_start_tolerances * tol, step) {
+                crossed += 1;
+                continue;
+            }
+            if let Side::Within(d) = side {
+                out.push((i as u32, d));
             }
         }
         out.sort_by_key(|e| e.0);
-        (out, inside)
+        (out, inside, crossed)
     }
 }
 

@@ -54,7 +54,9 @@ pub fn simulate(
         let a = tilt + rng.random_range(-half..half);
         let dir = Vec3::new(0.0, a.sin(), -a.cos());
         let centre = mesh.cast(ship, dir, 200.0)?;
-        if centre.point.z >= water_level || !area.contains(centre.point) {
+        // A surface met from behind: the transducer is inside a block standing up to the
+        // track (the tracks follow the ground's depth, not the blocks'); a ship there sees nothing.
+        if centre.normal.dot(dir) > 0.0 || centre.point.z >= water_level || !area.contains(centre.point) {
             return None;
         }
         // Footprint: the sounding is the centroid of the returns within the beam,
@@ -79,7 +81,7 @@ pub fn simulate(
         if p.z >= water_level {
             return None;
         }
-        Some(SimPoint { point: p, instance: centre.instance, sensor: Sensor::Mbes })
+        Some(SimPoint { point: p, instance: centre.instance, sensor: Sensor::Mbes, to_sensor: ship - p })
     };
     let points = cast_until_dense(area, wanted, seed, 101, &cast_one);
     thin_to_density(points, target, seed ^ 0x3BE5)

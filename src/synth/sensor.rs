@@ -17,6 +17,9 @@ pub struct SimPoint {
     pub instance: i32,
     /// Which sensor measured it.
     pub sensor: Sensor,
+    /// From the point back along the beam that measured it to the transducer (MBES); zero
+    /// where no single ray measured it (UAV photogrammetry).
+    pub to_sensor: Vec3,
 }
 
 /// The plan rectangle a survey covers.
@@ -171,7 +174,7 @@ mod tests {
                 // Denser towards +x, as from an oblique camera.
                 let x: f32 = rng.random::<f32>().sqrt() * 10.0;
                 let y: f32 = rng.random::<f32>() * 10.0;
-                SimPoint { point: Vec3::new(x, y, 0.0), instance: 1, sensor: Sensor::Uav }
+                SimPoint { point: Vec3::new(x, y, 0.0), instance: 1, sensor: Sensor::Uav, to_sensor: Vec3::ZERO }
             })
             .collect();
         let thinned = thin_to_density(pts.clone(), 100.0, 1);

@@ -86,7 +86,7 @@ pub fn simulate(
             let r = profile.outlier_range_m as f32;
             p += dir * rng.random_range(-r..r);
         }
-        Some(SimPoint { point: p, instance: hit.instance, sensor: Sensor::Uav })
+        Some(SimPoint { point: p, instance: hit.instance, sensor: Sensor::Uav, to_sensor: Vec3::ZERO })
     };
     let points = cast_until_dense(area, wanted, seed, 1, &cast_one);
     thin_to_density(points, target, seed ^ 0x7A11)

@@ -1,9 +1,10 @@
-//! Writing scenes: the cloud as binary PLY (double x y z; int instance, type, sensor),
+//! Writing scenes: the cloud as binary PLY (double x y z; int instance, type, sensor;
+//! float beam_x beam_y beam_z where MBES soundings carry their beam),
 //! the truth as a `blockscan-plan/1` file, and a manifest listing the scenes.
 
 use super::{SynthConfig, SynthScene};
 use crate::catalog::Catalog;
-use crate::cloud::{Cloud, Field, FieldValues, Sensor, write_ply};
+use crate::cloud::{BEAM_FIELDS, Cloud, Field, FieldValues, Sensor, write_ply};
 use crate::plan::write_plan;
 use glam::DVec3;
 use serde::Serialize;
@@ -62,8 +63,12 @@ pub struct Manifest {
 pub fn scene_cloud(scene: &SynthScene, sensor: Option<Sensor>) -> Cloud {
     let mut cloud = Cloud::new(sensor.unwrap_or(Sensor::Other));
     let (mut inst, mut ty, mut sens) = (Vec::new(), Vec::new(), Vec::new());
+    let mut beam = [Vec::new(), Vec::new(), Vec::new()];
     for p in scene.points.iter().filter(|p| sensor.is_none_or(|s| p.sensor == s)) {
         cloud.points.push(p.point);
+        for (axis, values) in beam.iter_mut().enumerate() {
+            values.push(p.to_sensor[axis]);
+        }
         inst.push(p.instance);
         let code = if p.instance > 0 { scene.type_codes.get(p.instance as usize - 1).copied().unwrap_or(-1) } else { -1 };
         ty.push(code);
@@ -74,19 +79,31 @@ pub fn scene_cloud(scene: &SynthScene, sensor: Option<Sensor>) -> Cloud {
         Field { name: "type".into(), values: FieldValues::Int(ty) },
         Field { name: "sensor".into(), values: FieldValues::Int(sens) },
     ];
+    // The beam vector of each sounding (zero for points without one), where there are any.
+    if beam[2].iter().any(|&z| z != 0.0) {
+        for (name, values) in BEAM_FIELDS.iter().zip(beam) {
+            cloud.fields.push(Field { name: (*name).into(), values: FieldValues::Float(values) });
+        }
+    }
     cloud
 }
 
 fn write_xyz(path: &Path, origin: DVec3, cloud: &Cloud) -> std::io::Result<()> {
     let inst = cloud.field("instance").map(|f| &f.values);
     let ty = cloud.field("type").map(|f| &f.values);
+    let beams = cloud.field(BEAM_FIELDS[0]).is_some();
     crate::fs::write_atomic(path, |w| {
-        writeln!(w, "x y z instance type")?;
+        writeln!(w, "x y z instance type{}", if beams { " beam_x beam_y beam_z" } else { "" })?;
         for (i, p) in cloud.points.iter().enumerate() {
             let q = origin + p.as_dvec3();
             let a = inst.and_then(|v| v.get_f64(i)).unwrap_or(-1.0);
             let b = ty.and_then(|v| v.get_f64(i)).unwrap_or(-1.0);
-            writeln!(w, "{:.4} {:.4} {:.4} {a} {b}", q.x, q.y, q.z)?;
+            write!(w, "{:.4} {:.4} {:.4} {a} {b}", q.x, q.y, q.z)?;
+            if beams {
+                let v = cloud.beam(i).unwrap_or(glam::Vec3::ZERO);
+                write!(w, " {:.3} {:.3} {:.3}", v.x, v.y, v.z)?;
+            }
+            writeln!(w)?;
         }
         Ok(())
     })
