@@ -348,3 +348,45 @@ fn mesh_surface_grid_matches_a_full_search() {
         assert!(within > 200 && inside > 200, "{name}: within {within}, inside {inside}");
     }
 }
+
+/// The clearance a beam march skips by is safe: `None` exactly where `side` says inside,
+/// and no point closer than the clearance lies inside deeper than the depth asked — but
+/// for the few the closest triangle's normal calls outside where an edge or corner of a
+/// concave part is closest (the same sign `side` gives them).
+#[test]
+fn mesh_surface_clearance_never_skips_into_the_solid() {
+    use blockscan::pose::model::Side;
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    for name in ["TP4", "DL5"] {
+        let block = catalog().get(name).unwrap();
+        let surface = &model(name).surface;
+        let r = block.diameter as f32;
+        let (mut clear, mut deep, mut probes, mut skipped_in) = (0, 0, 0, 0);
+        for _ in 0..2000 {
+            let (s, n) = block.samples[rng.random_range(0..block.samples.len())];
+            let p = s + n * rng.random_range(-0.2 * r..0.4 * r);
+            let depth = rng.random_range(0.01..0.1f32);
+            match surface.clearance(p, depth) {
+                None => {
+                    deep += 1;
+                    assert_eq!(surface.side(p, depth), Side::Inside, "{name} {p}");
+                }
+                Some(c) => {
+                    clear += 1;
+                    assert!(c > 0.0 && surface.side(p, depth) != Side::Inside, "{name} {p}");
+                    for _ in 0..8 {
+                        let dir = Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0f32)).normalize_or_zero();
+                        let q = p + dir * c * rng.random_range(0.0..0.999f32);
+                        probes += 1;
+                        if surface.side(q, depth) == Side::Inside {
+                            skipped_in += 1;
+                        }
+                    }
+                }
+            }
+        }
+        println!("{name}: clear {clear}, deep {deep}, {skipped_in} of {probes} probes inside");
+        assert!(clear > 200 && deep > 200, "{name}: clear {clear}, deep {deep}");
+        assert!(skipped_in * 200 <= probes, "{name}: {skipped_in} of {probes} probes within the clearance are inside");
+    }
+}

@@ -237,10 +237,9 @@ impl<'a> Survey<'a> {
 
     /// Whether a beam (model frame: from the point at `x` along the unit `beam` to the
     /// sensor `length` away) runs through the solid, deeper than `tol`, between `start` from
-    /// the point and where it leaves the sphere of `radius` around the model origin; marched
-    /// at `step`.
-    #[allow(clippy::too_many_arguments)]
-    fn beam_crosses(model: &PoseModel, x: Vec3, beam: Vec3, length: f32, radius: f32, tol: f32, start: f32, step: f32) -> bool {
+    /// the point and where it leaves the model's bounding sphere; sampled every `step`.
+    fn beam_crosses(model: &PoseModel, x: Vec3, beam: Vec3, length: f32, tol: f32, start: f32, step: f32) -> bool {
+        let radius = model.radius;
         // |x + t·beam|² = radius², beam of unit length.
         let b = x.dot(beam);
         let disc = b * b - (x.length_squared() - radius * radius);
@@ -249,12 +248,11 @@ impl<'a> Survey<'a> {
         }
         let root = disc.sqrt();
         let (enter, exit) = (-b - root, (-b + root).min(length));
+        // Samples every `step`, skipping those the clearance shows are not in the solid.
         let mut t = enter.max(start);
         while t < exit {
-            if matches!(model.surface.side(x + beam * t, tol), Side::Inside) {
-                return true;
-            }
-            t += step;
+            let Some(clear) = model.surface.clearance(x + beam * t, tol) else { return true };
+            t += step * (clear / step).ceil().max(1.0);
         }
         false
     }
@@ -374,7 +372,6 @@ impl<'a> Survey<'a> {
         let (mut inside, mut crossed) = (0, 0);
         let mut out = Vec::new();
         let rt32 = rt.as_mat3();
-        let radius = if self.beams.is_empty() { 0.0 } else { model.points.iter().map(|q| q.length()).fold(0.0, f32::max) };
         let step = model.diameter * BEAM_STEP_REL;
         for n in &found {
             let i = n.item as usize;
@@ -388,7 +385,7 @@ impl<'a> Survey<'a> {
             // A point whose beam ran through the solid could not have been seen.
             let beam = self.beams.get(i).copied().unwrap_or(Vec3::ZERO);
             let length = beam.length();
-            if length > 0.0 && Self::beam_crosses(model, x, rt32 * (beam / length), length, radius, tol, p.beam_start_tolerances * tol, step) {
+            if length > 0.0 && Self::beam_crosses(model, x, rt32 * (beam / length), length, tol, p.beam_start_tolerances * tol, step) {
                 crossed += 1;
                 continue;
             }

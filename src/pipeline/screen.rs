@@ -6,10 +6,13 @@
 //! for. A section's armour is built of one or two types, and its biggest segments show
 //! them: the [`SCREEN_SEGMENTS`] largest segments of at least [`SCREEN_MIN_POINTS`]
 //! points are fitted as every type, each fit of fitness ≥ [`SCREEN_MIN_FITNESS`] votes for
-//! its type, and the types with at least [`SCREEN_MIN_SHARE`] of the votes (and two) are
+//! its type, and the types with at least [`SCREEN_MIN_SHARE`] of the votes (and
+//! [`SCREEN_MIN_TYPE_VOTES`]) are
 //! the candidates of the whole job, with every smaller type of their family that has a
 //! vote (a section of one family often mixes two sizes, and the bigger blocks fill the
-//! largest segments; a part of a big block is taken for a smaller size, not a bigger one). With fewer than [`SCREEN_MIN_VOTES`] votes every type stays. A type used for only a few blocks of a section is missed this way: name the
+//! largest segments; a part of a big block is taken for a smaller size, not a bigger one).
+//! With fewer than [`SCREEN_MIN_VOTES`] votes, or when no type reaches the bar, every type
+//! stays. A type used for only a few blocks of a section is missed this way: name the
 //! types (`--types`, the app's Block types menu) or turn screening off (`--all-types`).
 
 use crate::cli::fit::{FitOptions, Segment, fit_all};
@@ -21,8 +24,11 @@ pub const SCREEN_SEGMENTS: usize = 24;
 pub const SCREEN_MIN_POINTS: usize = 300;
 /// A screened fit votes when its fitness is at least this.
 pub const SCREEN_MIN_FITNESS: f64 = 0.8;
-/// A type stays when it has at least this share of the votes (and two votes).
+/// A type stays when it has at least this share of the votes (and [`SCREEN_MIN_TYPE_VOTES`]).
 pub const SCREEN_MIN_SHARE: f64 = 0.15;
+/// A type stays on its own votes only with at least this many: two partial segments of
+/// one family fit well as a small type of another (the bundled sample: DL5 2 of 12).
+pub const SCREEN_MIN_TYPE_VOTES: usize = 3;
 /// With fewer votes than this, screening keeps every type.
 pub const SCREEN_MIN_VOTES: usize = 4;
 
@@ -84,7 +90,10 @@ pub fn kept_types(votes: &[(String, usize)], family_of: &dyn Fn(&str) -> Option<
     if total < SCREEN_MIN_VOTES {
         return votes.iter().map(|(t, _)| t.clone()).collect();
     }
-    let bar = ((SCREEN_MIN_SHARE * total as f64).ceil() as usize).max(2);
+    let bar = ((SCREEN_MIN_SHARE * total as f64).ceil() as usize).max(SCREEN_MIN_TYPE_VOTES);
+    if votes.iter().all(|(_, v)| *v < bar) {
+        return votes.iter().map(|(t, _)| t.clone()).collect();
+    }
     let strong: Vec<(String, f64)> = votes.iter().filter(|(_, v)| *v >= bar).filter_map(|(t, _)| family_of(t)).collect();
     let smaller_of_strong = |t: &str| family_of(t).is_some_and(|(f, d)| strong.iter().any(|(sf, sd)| *sf == f && *sd > d));
     votes.iter().filter(|(t, v)| *v >= bar || (*v > 0 && smaller_of_strong(t))).map(|(t, _)| t.clone()).collect()
@@ -122,8 +131,17 @@ mod tests {
     }
 
     #[test]
+    fn two_votes_of_another_family_are_not_enough() {
+        let kept = kept_types(&votes(&[("TP4", 5), ("TP8", 5), ("DL5", 2)]), &family);
+        assert_eq!(kept, names(&["TP4", "TP8"]));
+    }
+
+    #[test]
     fn too_few_votes_keep_every_type() {
         let kept = kept_types(&votes(&[("TP4", 2), ("TP8", 1), ("DL10", 0)]), &family);
         assert_eq!(kept.len(), 3);
+        // Votes spread so thin that no type reaches the bar: nothing is ruled out.
+        let kept = kept_types(&votes(&[("TP4", 2), ("TP8", 2), ("DL5", 2), ("DL10", 2)]), &family);
+        assert_eq!(kept.len(), 4);
     }
 }

@@ -38,6 +38,8 @@ pub struct PoseModel {
     pub type_name: String,
     /// Largest extent of the mesh (m).
     pub diameter: f32,
+    /// Largest distance of the surface from the model origin (m): the bounding sphere.
+    pub radius: f32,
     /// Height of the type (m), used by the scores' reports.
     pub height: f64,
     /// The quantiser of features.
@@ -138,6 +140,32 @@ impl MeshSurface {
         }
     }
 
+    /// How far from `p` (model frame) the solid surely holds no point deeper than `depth`
+    /// inside it; None when `p` itself is such a point ([`Side::Inside`] of
+    /// [`Self::side`] with `max_dist = depth`). A point outside at distance D is D + depth
+    /// from any such point, one inside at depth d < `depth` at least `depth` − d.
+    #[inline]
+    pub fn clearance(&self, p: Vec3, depth: f32) -> Option<f32> {
+        match self.grid.nearest(p) {
+            Nearest::Surface { point, triangle } => {
+                let d = point.distance(p);
+                if (p - point).dot(self.normal(triangle)) >= 0.0 {
+                    Some(d + depth)
+                } else if d <= depth {
+                    Some(depth - d)
+                } else {
+                    None
+                }
+            }
+            Nearest::Far { inside } if depth < self.grid.band() => (!inside).then(|| self.grid.band() + depth),
+            Nearest::Far { .. } => match self.side(p, depth) {
+                Side::Inside => None,
+                Side::Within(d) => Some(depth - d),
+                Side::Outside => Some(depth),
+            },
+        }
+    }
+
     #[inline]
     fn normal(&self, triangle: u32) -> Vec3 {
         self.grid.normal(triangle)
@@ -177,9 +205,11 @@ impl PoseModel {
         offsets: Vec<u32>,
         entries: Vec<PairEntry>,
     ) -> Result<PoseModel, PoseError> {
+        let radius = block.samples.iter().map(|(q, _)| q).chain(&points).map(|q| q.length()).fold(0.0, f32::max);
         Ok(PoseModel {
             type_name: block.name.clone(),
             diameter: block.diameter as f32,
+            radius,
             height: block.height,
             quantizer,
             points,
