@@ -1,8 +1,8 @@
-# Sums the eval reports (*.eval.json) of a folder: segmentation and detection P/R, type accuracy, median ADD-S.
+# Sums the eval reports (*.eval.json) of one or more folders (pooled, e.g. two --seed runs of one set): segmentation and detection P/R, type accuracy, median ADD-S.
 import json,sys,glob,os
-out=sys.argv[1]
+outs=sys.argv[1:]; out=outs[0]
 S=dict(tp=0,np=0,nt=0); D=dict(tp=0,stp=0,np=0,nt=0); V=dict(tp=0,np=0,nt=0); tm=[];ta=[]; n=0
-for f in sorted(glob.glob(out+'/*.eval.json')):
+for f in sorted(g for o in outs for g in glob.glob(o+'/*.eval.json')):
     try: d=json.load(open(f))
     except Exception as e: print('bad',f,open(f.replace('.eval.json','.eval.err')).read()[:300]); continue
     s=d['segmentation']; p=d['pose']; n+=1

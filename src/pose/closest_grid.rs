@@ -36,12 +36,15 @@ pub enum Nearest {
     Far {
         /// Inside the solid (judged at the cell's centre by the closest triangle's normal).
         inside: bool,
+        /// A distance the surface is at least this far from the point (at least the band).
+        clear: f32,
     },
 }
 
 /// One grid cell, once filled.
 enum Cell {
-    Far { inside: bool },
+    /// No surface within `clear` (at least the band) of any point of the cell.
+    Far { inside: bool, clear: f32 },
     /// Candidate triangles with their distance from the cell's centre, nearest first.
     Near(Box<[(u32, f32)]>),
 }
@@ -108,13 +111,13 @@ impl ClosestGrid {
         let g = (p - self.origin) / self.cell;
         let inside_grid = (0..3).all(|a| g[a] >= 0.0 && g[a] < self.dims[a] as f32);
         if !inside_grid {
-            return Nearest::Far { inside: false };
+            return Nearest::Far { inside: false, clear: self.band };
         }
         let (i, j, k) = (g.x as usize, g.y as usize, g.z as usize);
         let idx = (k * self.dims[1] + j) * self.dims[0] + i;
-        let Some(slot) = self.cells.get(idx) else { return Nearest::Far { inside: false } };
+        let Some(slot) = self.cells.get(idx) else { return Nearest::Far { inside: false, clear: self.band } };
         match slot.get_or_init(|| self.fill(i, j, k)) {
-            Cell::Far { inside } => Nearest::Far { inside: *inside },
+            Cell::Far { inside, clear } => Nearest::Far { inside: *inside, clear: *clear },
             Cell::Near(list) => {
                 // A candidate at distance `dc` from the centre is at least `dc - r` from `p`.
                 let r = p.distance(self.centre(i, j, k));
@@ -130,7 +133,7 @@ impl ClosestGrid {
                         best = (d, q, t);
                     }
                 }
-                if best.0.is_finite() { Nearest::Surface { point: best.1, triangle: best.2 } } else { Nearest::Far { inside: false } }
+                if best.0.is_finite() { Nearest::Surface { point: best.1, triangle: best.2 } } else { Nearest::Far { inside: false, clear: self.band } }
             }
         }
     }
@@ -147,7 +150,8 @@ impl ClosestGrid {
         let proj = self.shape.project_local_point(centre, false);
         let d = proj.point.distance(centre);
         if !d.is_finite() || d > self.band + half_diagonal {
-            return Cell::Far { inside: (centre - proj.point).dot(self.normal(proj.subshape)) < 0.0 };
+            let clear = if d.is_finite() { d - half_diagonal } else { self.band };
+            return Cell::Far { inside: (centre - proj.point).dot(self.normal(proj.subshape)) < 0.0, clear };
         }
         let reach = d + 2.0 * half_diagonal;
         let query = parry3d::bounding_volume::Aabb::new(centre - Vec3::splat(reach), centre + Vec3::splat(reach));
@@ -251,8 +255,8 @@ mod tests {
                     near += 1;
                     assert!((point.distance(p) - exact).abs() < 1e-5, "{p}: {} vs {exact}", point.distance(p));
                 }
-                Nearest::Far { inside } => {
-                    assert!(exact > 0.3, "{p}: far but {exact} from the surface");
+                Nearest::Far { inside, clear } => {
+                    assert!(exact > 0.3 && clear >= 0.3 && exact >= clear - 1e-5, "{p}: far ({clear}) but {exact} from the surface");
                     let really_inside = p.cmpge(Vec3::ZERO).all() && p.cmple(Vec3::ONE).all();
                     assert_eq!(inside, really_inside, "{p}");
                 }
@@ -279,8 +283,8 @@ mod tests {
     fn outside_and_non_finite_points_are_far() {
         let (v, t, n) = cube();
         let grid = ClosestGrid::new(&v, &t, &n, 0.2, 0.1).unwrap();
-        assert_eq!(grid.nearest(Vec3::splat(5.0)), Nearest::Far { inside: false });
-        assert_eq!(grid.nearest(Vec3::splat(f32::NAN)), Nearest::Far { inside: false });
+        assert_eq!(grid.nearest(Vec3::splat(5.0)), Nearest::Far { inside: false, clear: 0.2 });
+        assert_eq!(grid.nearest(Vec3::splat(f32::NAN)), Nearest::Far { inside: false, clear: 0.2 });
         assert!(ClosestGrid::new(&v, &[], &[], 0.2, 0.1).is_none());
         assert!(ClosestGrid::new(&v, &[[0, 1, 99]], &[Vec3::Z], 0.2, 0.1).is_none());
     }

@@ -135,7 +135,7 @@ impl MeshSurface {
         };
         match self.grid.nearest(p) {
             Nearest::Surface { point, triangle } => near(point, self.normal(triangle)),
-            Nearest::Far { inside } if max_dist < self.grid.band() => if inside { Side::Inside } else { Side::Outside },
+            Nearest::Far { inside, .. } if max_dist < self.grid.band() => if inside { Side::Inside } else { Side::Outside },
             Nearest::Far { .. } => self.closest_far(p, f32::MAX).map_or(Side::Outside, |(c, n)| near(c, n)),
         }
     }
@@ -157,7 +157,7 @@ impl MeshSurface {
                     None
                 }
             }
-            Nearest::Far { inside } if depth < self.grid.band() => (!inside).then(|| self.grid.band() + depth),
+            Nearest::Far { inside, clear } if depth < self.grid.band() => (!inside).then_some(clear + depth),
             Nearest::Far { .. } => match self.side(p, depth) {
                 Side::Inside => None,
                 Side::Within(d) => Some(depth - d),
