@@ -149,9 +149,10 @@ fn majority_sensor(idx: &[u32], sensor: &[i32]) -> Sensor {
 pub const BALL_ALTERNATIVES: usize = 4;
 
 /// … where the soundings carry their beams: the beams refute more of the wrong poses, so
-/// more can be offered (four MBES-mostly sets: detection 95.5 / 84.1 → 95.5 / 85.3 %;
-/// without beams 8 lost precision, 94.1 / 84.8 → 92.2 / 84.3).
-pub const BALL_ALTERNATIVES_WITH_BEAMS: usize = 8;
+/// more can be offered (four MBES-mostly sets, detection: 4 poses 95.5 / 84.1 %, 6 poses
+/// 96.6 / 85.2, 8 poses 95.5 / 85.3 at about 1.2 s more per 100 k points than 6; without
+/// beams 8 lost precision, 94.1 / 84.8 → 92.2 / 84.3).
+pub const BALL_ALTERNATIVES_WITH_BEAMS: usize = 6;
 
 /// Runs segmentation and pose on a scene. `progress(stage, share)` is called as work
 /// goes; `cancel` makes it return an error at the next stage boundary or tile.
