@@ -103,6 +103,37 @@ fn detect_without_types_screens_the_catalog_on_the_largest_segments() {
 }
 
 #[test]
+fn detect_takes_segments_from_a_field_of_the_inputs() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let plan_path = dir.path().join("plan.json");
+    // The sample carries its truth labels (`instance`): pose and refinement on them find
+    // every block.
+    let out = blockscan()
+        .current_dir(root())
+        .args(["detect", "assets/samples/sample_uav.ply", "assets/samples/sample_mbes.xyz", "--types", "TP4,TP8", "--segments-from", "instance", "--out"])
+        .arg(&plan_path)
+        .output()
+        .expect("run");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let plan = blockscan::plan::read_plan(&plan_path).expect("plan");
+    let truth = blockscan::plan::read_plan(&root().join("assets/samples/sample_truth.json")).expect("truth");
+    assert!(plan.blocks.len() >= truth.blocks.len() - 1 && plan.blocks.len() <= truth.blocks.len(), "{} blocks of {}", plan.blocks.len(), truth.blocks.len());
+    // A field the inputs lack is an error naming the file and the fields it has.
+    let out = blockscan()
+        .current_dir(root())
+        .args(["detect", "assets/samples/sample_uav.ply", "--types", "TP4,TP8", "--segments-from", "segment_id", "--out"])
+        .arg(&plan_path)
+        .output()
+        .expect("run");
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("sample_uav.ply") && stderr.contains("\"segment_id\"") && stderr.contains("instance"), "{stderr}");
+    // It replaces the network: asking for both is refused.
+    let out = blockscan().current_dir(root()).args(["detect", "assets/samples/sample_uav.ply", "--segments-from", "instance", "--classical", "--out"]).arg(&plan_path).output().expect("run");
+    assert!(!out.status.success());
+}
+
+#[test]
 fn detect_runs_the_whole_job_on_the_sample() {
     let dir = tempfile::tempdir().expect("tmp");
     let plan_path = dir.path().join("plan.json");

@@ -47,8 +47,13 @@ pub struct DetectArgs {
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// Use the classical baseline (region growing on normals) instead of the network.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "model")]
     pub classical: bool,
+    /// Take the segments from the inputs' own per-point instance field of this name
+    /// instead (ids below 0: not block points): a segmentation made by hand, or a `synth`
+    /// scene's truth labels (`instance`), for the ceiling of pose and refinement.
+    #[arg(long, value_name = "FIELD", conflicts_with_all = ["model", "classical"])]
+    pub segments_from: Option<String>,
     /// Keep the segmentation's labels: skip the fit-driven refinement (re-assigning points
     /// by the fitted blocks, dropping duplicates, fitting leftovers). For comparisons.
     #[arg(long)]
@@ -61,9 +66,12 @@ pub struct DetectArgs {
     pub seed: u64,
 }
 
-/// The segmentation asked for: `--classical`, `--model DIR`, the shipped model, or (none
-/// shipped) the classical baseline.
+/// The segmentation asked for: `--segments-from FIELD`, `--classical`, `--model DIR`, the
+/// shipped model, or (none shipped) the classical baseline.
 fn segmentation(args: &DetectArgs) -> Segmentation {
+    if let Some(field) = &args.segments_from {
+        return Segmentation::Field(field.clone());
+    }
     if args.classical {
         return Segmentation::Classical(RegionGrowing::default());
     }

@@ -1,5 +1,6 @@
 //! The whole job, one function for the CLI (`blockscan detect`) and the app: survey points
-//! → instance segmentation (the trained network, or the classical baseline) → per segment,
+//! → instance segmentation (the trained network, the classical baseline, or labels the
+//! clouds carry) → per segment,
 //! pose and type by PPF + ICP → fit-driven refinement ([`refine`]: the posed models
 //! re-assign the points, duplicates go, leftovers are fitted again) → a plan and per-point
 //! labels. Stages report progress and stop at the next check when `cancel` is set.
@@ -28,6 +29,10 @@ pub enum Segmentation {
     Network(PathBuf),
     /// Region growing on normals (the classical baseline).
     Classical(RegionGrowing),
+    /// The clouds' own per-point instance ids in this field: a segmentation made elsewhere
+    /// (by hand, say), or a synthetic scene's truth labels, which gives the ceiling of the
+    /// stages after segmentation. Points with ids below 0 are not block points.
+    Field(String),
 }
 
 /// Fits with a smaller share of their segment's points on the model are rejected.
@@ -186,6 +191,14 @@ pub fn detect(
         Segmentation::Classical(params) => {
             let normals = crate::pose::normals::estimate_normals(&points, 16)?;
             (region_growing(&points, &normals, params), None)
+        }
+        Segmentation::Field(name) => {
+            let mut labels = Vec::with_capacity(points.len());
+            for c in &scene.clouds {
+                labels.extend(crate::cli::eval::instance_ids(c, &c.path, name)?);
+            }
+            let foreground = labels.iter().map(|&l| l >= 0).collect();
+            (labels, Some(foreground))
         }
     };
     progress(Stage::Segment, 1.0);
