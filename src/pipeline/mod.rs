@@ -159,6 +159,26 @@ pub const BALL_ALTERNATIVES: usize = 4;
 /// beams 8 lost precision, 94.1 / 84.8 → 92.2 / 84.3).
 pub const BALL_ALTERNATIVES_WITH_BEAMS: usize = 6;
 
+/// Mixed into the seed of refinement's second segmentation.
+const RESEGMENT_SEED: u64 = 0x5EED;
+
+/// The network on the survey points where `mask` is set, alone (refinement's
+/// [`refine::Resegment`]): its instances as lists of survey point indices; none when it fails.
+#[cfg(feature = "learn")]
+fn instances_of_subset(segmenter: &crate::segment::infer::Segmenter, points: &[Vec3], sensor: &[i32], mask: &[bool], seed: u64, cancel: &AtomicBool) -> Vec<Vec<u32>> {
+    let idx: Vec<u32> = (0..points.len() as u32).filter(|&i| mask.get(i as usize).copied().unwrap_or(false)).collect();
+    let pts: Vec<Vec3> = idx.iter().map(|&i| points[i as usize]).collect();
+    let sen: Vec<i32> = idx.iter().map(|&i| sensor.get(i as usize).copied().unwrap_or(2)).collect();
+    let Ok(r) = segmenter.segment(&pts, &sen, seed, &|_| {}, cancel) else { return Vec::new() };
+    let mut groups: BTreeMap<i32, Vec<u32>> = BTreeMap::new();
+    for (k, &l) in r.labels.iter().enumerate() {
+        if l >= 0 {
+            groups.entry(l).or_default().push(idx[k]);
+        }
+    }
+    groups.into_values().collect()
+}
+
 /// Runs segmentation and pose on a scene. `progress(stage, share)` is called as work
 /// goes; `cancel` makes it return an error at the next stage boundary or tile.
 pub fn detect(
@@ -175,12 +195,15 @@ pub fn detect(
     }
     let t = Instant::now();
     progress(Stage::Segment, 0.0);
+    #[cfg(feature = "learn")]
+    let mut segmenter = None;
     let (mut labels, foreground) = match &options.segmentation {
         Segmentation::Network(dir) => {
             #[cfg(feature = "learn")]
             {
-                let segmenter = crate::segment::infer::Segmenter::load(dir)?;
-                let s = segmenter.segment(&points, &sensor, options.seed, &|f| progress(Stage::Segment, f), cancel)?;
+                let loaded = crate::segment::infer::Segmenter::load(dir)?;
+                let s = loaded.segment(&points, &sensor, options.seed, &|f| progress(Stage::Segment, f), cancel)?;
+                segmenter = Some(loaded);
                 (s.labels, Some(s.foreground))
             }
             #[cfg(not(feature = "learn"))]
@@ -311,7 +334,16 @@ pub fn detect(
                 None => refine::RefineParams { min_foreground_share: 0.0, ..*params },
             };
             let foreground = foreground.unwrap_or_else(|| labels.iter().map(|&l| l >= 0).collect());
-            let (blocks, refined) = refine::refine(survey, &candidates, fitted, &labels, &foreground, params, &refit);
+            // The network once more on the points the first blocks leave unexplained.
+            #[cfg(feature = "learn")]
+            let (all_points, all_sensors) = (&points, &sensor);
+            #[cfg(feature = "learn")]
+            let resegment = segmenter.as_ref().map(|s| move |mask: &[bool]| instances_of_subset(s, all_points, all_sensors, mask, options.seed ^ RESEGMENT_SEED, cancel));
+            #[cfg(feature = "learn")]
+            let resegment = resegment.as_ref().map(|f| f as &refine::Resegment);
+            #[cfg(not(feature = "learn"))]
+            let resegment = None;
+            let (blocks, refined) = refine::refine_resegmenting(survey, &candidates, fitted, &labels, &foreground, params, &refit, resegment);
             labels = refined;
             progress(Stage::Refine, 1.0);
             blocks

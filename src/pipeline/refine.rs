@@ -24,6 +24,8 @@
 //!    blocks' points gives up the second one to the next round). The ball's fit offers
 //!    several poses per type and the survey picks one ([`choose`]): a ball often holds only
 //!    part of a block, which poses that put the rest of it elsewhere fit as well.
+//!    In round [`RefineParams::resegment_round`] the network first segments the unexplained
+//!    block points on their own, and each of its instances is fitted like a ball.
 //!
 //! 5. In the round after a block is accepted, a block seen mostly by MBES and typed as the
 //!    smaller of its family also gets a bigger type's fit on a wider ball around it, which
@@ -148,6 +150,12 @@ pub struct RefineParams {
     /// could not have seen it through the block); the first stretch is left to noise and
     /// footprint blur.
     pub beam_start_tolerances: f32,
+    /// The round of step 4 that first segments the unexplained block points afresh, where
+    /// refinement is given a segmenter ([`refine_resegmenting`]): alone, a missed block's
+    /// points are no longer merged with its neighbours'. Round 1 — once the first balls
+    /// are in — on the four MBES development sets, two seeds: detection 96.6 / 85.2 →
+    /// 95.9 / 86.6 %, segmentation recall 87.7 → 89.5 %; rounds 0 or 1 and 2 did worse.
+    pub resegment_round: Option<usize>,
 }
 
 /// Step of marching a beam through a block, × the block's diameter (the cell of its
@@ -177,7 +185,7 @@ impl RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, rehypothesise_bigger: true, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5, max_penetration: 0.1, penetration_depth_rel: 0.04, beam_start_tolerances: 2.0 }
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, rehypothesise_bigger: true, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5, max_penetration: 0.1, penetration_depth_rel: 0.04, beam_start_tolerances: 2.0, resegment_round: Some(1) }
     }
 }
 
@@ -932,6 +940,27 @@ pub fn refine(
     p: &RefineParams,
     refit: &(dyn Fn(&[u32], i32) -> Vec<Fitted> + Sync),
 ) -> (Vec<Fitted>, Vec<i32>) {
+    refine_resegmenting(survey, models, blocks, segments, foreground, p, refit, None)
+}
+
+/// Segments a subset of the survey (the points where the mask is set) afresh: instances
+/// as lists of point indices.
+pub type Resegment<'a> = dyn Fn(&[bool]) -> Vec<Vec<u32>> + Sync + 'a;
+
+/// [`refine`], where round [`RefineParams::resegment_round`] of step 4 segments the
+/// unexplained block points afresh (`resegment`: the network on them alone, the blocks
+/// accepted so far gone) and fits each instance, before the balls of what is left.
+#[allow(clippy::too_many_arguments)]
+pub fn refine_resegmenting(
+    survey: &Survey,
+    models: &[&PoseModel],
+    blocks: Vec<Fitted>,
+    segments: &[i32],
+    foreground: &[bool],
+    p: &RefineParams,
+    refit: &(dyn Fn(&[u32], i32) -> Vec<Fitted> + Sync),
+    resegment: Option<&Resegment>,
+) -> (Vec<Fitted>, Vec<i32>) {
     let calibrated = calibrate(survey, models, &blocks, p);
     let p = &calibrated;
     let mut polished = std::collections::HashSet::new();
@@ -964,6 +993,19 @@ pub fn refine(
         pieces.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
         let mut used = vec![false; survey.points.len()];
         let mut balls: Vec<Vec<u32>> = Vec::new();
+        if let Some(resegment) = resegment.filter(|_| p.resegment_round == Some(round)) {
+            for mut instance in resegment(&unexplained) {
+                instance.retain(|&i| !used[i as usize] && unexplained.get(i as usize).copied().unwrap_or(false));
+                if instance.len() < p.min_points {
+                    continue;
+                }
+                for &i in &instance {
+                    used[i as usize] = true;
+                }
+                instance.sort_unstable();
+                balls.push(instance);
+            }
+        }
         for piece in pieces {
             if piece.iter().filter(|&&i| used[i as usize]).count() * 2 > piece.len() {
                 continue;
