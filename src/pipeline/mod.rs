@@ -160,6 +160,7 @@ pub const BALL_ALTERNATIVES: usize = 4;
 pub const BALL_ALTERNATIVES_WITH_BEAMS: usize = 6;
 
 /// Mixed into the seed of refinement's second segmentation.
+#[cfg(feature = "learn")]
 const RESEGMENT_SEED: u64 = 0x5EED;
 
 /// The network on the survey points where `mask` is set, alone (refinement's
@@ -220,7 +221,7 @@ pub fn detect(
             for c in &scene.clouds {
                 labels.extend(crate::cli::eval::instance_ids(c, &c.path, name)?);
             }
-            let foreground = labels.iter().map(|&l| l >= 0).collect();
+            let foreground: Vec<bool> = labels.iter().map(|&l| l >= 0).collect();
             (labels, Some(foreground))
         }
     };
