@@ -3,7 +3,7 @@
 //! lies on, and drops a fit sunk into the ground.
 
 use blockscan::catalog::Catalog;
-use blockscan::pipeline::refine::{Fitted, RETYPE_INSIDE_PENALTY, RefineParams, Survey, mutual_penetration, refine};
+use blockscan::pipeline::refine::{Fitted, RETYPE_INSIDE_PENALTY, RefineParams, Survey, mutual_penetration, refine, refine_resegmenting};
 use blockscan::pose::simulate::{Placed, SensorSim, random_rotation, simulate};
 use blockscan::pose::model::Side;
 use blockscan::pose::score::Scores;
@@ -343,4 +343,46 @@ fn beams_refute_a_block_standing_in_the_water_they_crossed() {
     assert_eq!(Survey::new(&points, &mbes).unwrap().with_beams(&up).explained_and_inside(&model, DMat3::IDENTITY, at, &p).1, crossed);
     let short = vec![Vec3::new(0.0, 0.0, 0.15); points.len()];
     assert_eq!(Survey::new(&points, &mbes).unwrap().with_beams(&short).explained_inside_crossed(&model, DMat3::IDENTITY, at, &p).2, 0);
+}
+
+/// Refinement's second segmentation: in round [`RefineParams::resegment_round`] the
+/// unexplained block points are segmented afresh and each instance is fitted, even where
+/// no leftover ball would be (here balls need more points than the block shows).
+#[test]
+fn leftovers_segmented_afresh_are_fitted_in_their_round() {
+    let catalog = shipped_catalog();
+    let tp4 = PoseModel::build(catalog.get("TP4").unwrap(), &ModelParams::default()).unwrap();
+    let models = [&tp4];
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let placed = [Placed { block: catalog.get("TP4").unwrap(), rotation: random_rotation(&mut rng), position: DVec3::new(1.0, 2.0, 0.0) }];
+    let (points, _) = simulate(&placed, &UAV, 5).unwrap();
+    let sensor = vec![0; points.len()];
+    let survey = Survey::new(&points, &sensor).unwrap();
+    let segments = vec![-1; points.len()];
+    let foreground = vec![true; points.len()];
+    let params = FitParams::default();
+    let refit = refit_on(&points, &models, &params);
+    let no_balls = RefineParams { min_ball_points: 10 * points.len(), ..RefineParams::default() };
+    // The fresh segmentation: every point it is given, one instance; the round it ran in.
+    let calls = std::sync::Mutex::new(Vec::new());
+    let resegment = |mask: &[bool]| -> Vec<Vec<u32>> {
+        calls.lock().unwrap().push(mask.iter().filter(|&&m| m).count());
+        vec![(0..mask.len() as u32).filter(|&i| mask[i as usize]).collect()]
+    };
+    for round in [0, 1, 2] {
+        calls.lock().unwrap().clear();
+        let p = RefineParams { resegment_round: Some(round), ..no_balls };
+        let (found, labels) = refine_resegmenting(&survey, &models, Vec::new(), &segments, &foreground, &p, &refit, Some(&resegment));
+        assert_eq!(found.len(), 1, "round {round}");
+        assert!(found[0].fit.winner().position.distance(placed[0].position) < 0.05);
+        assert!(labels.iter().filter(|&&l| l == found[0].id).count() * 10 > points.len() * 9);
+        // Called once, with every point unexplained.
+        assert_eq!(*calls.lock().unwrap(), vec![points.len()], "round {round}");
+    }
+    // Without a round for it, or without a segmenter, nothing finds the block.
+    calls.lock().unwrap().clear();
+    let p = RefineParams { resegment_round: None, ..no_balls };
+    assert!(refine_resegmenting(&survey, &models, Vec::new(), &segments, &foreground, &p, &refit, Some(&resegment)).0.is_empty());
+    assert!(calls.lock().unwrap().is_empty());
+    assert!(refine(&survey, &models, Vec::new(), &segments, &foreground, &no_balls, &refit).0.is_empty());
 }

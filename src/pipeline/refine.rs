@@ -1074,8 +1074,10 @@ pub fn refine_resegmenting(
             r
         }).collect();
         next_id += balls.len() as i32;
-        // A replaced block is judged and its points assigned again even when no ball was fitted.
-        if extra.is_empty() && !replaced_any {
+        // A replaced block is judged and its points assigned again even when no ball was
+        // fitted; a round that segments afresh is still to come.
+        let resegment_ahead = resegment.is_some() && p.resegment_round.is_some_and(|r| r > round);
+        if extra.is_empty() && !replaced_any && !resegment_ahead {
             break;
         }
         blocks.extend(extra);
