@@ -362,6 +362,7 @@ pub fn run_pipeline(scene: Arc<Scene>, catalog: Option<Arc<Catalog>>, types: Opt
         seed: 1,
         min_points: 50,
         refine: Some(Default::default()),
+        clustering: None,
     };
     r.stage(1, STAGES, "segment blocks");
     let current = AtomicU8::new(1);

@@ -169,6 +169,7 @@ pub fn run(args: DetectBench) -> Result<()> {
         seed: 1,
         min_points: 50,
         refine: Some(RefineParams::default()),
+        clustering: None,
     };
     let t = Instant::now();
     let d = detect(&scene, &catalog, &args.catalog.display().to_string(), &options, &|_, _| {}, &cancel)?;

@@ -54,6 +54,11 @@ pub struct DetectArgs {
     /// scene's truth labels (`instance`), for the ceiling of pose and refinement.
     #[arg(long, value_name = "FIELD", conflicts_with_all = ["model", "classical"])]
     pub segments_from: Option<String>,
+    /// Form the network's instances this way instead of the model's own (its
+    /// `config.json`): `offset` voting, `regions` merged by their votes, or FPCC's
+    /// `embedding` clustering. For comparisons.
+    #[arg(long, value_enum, conflicts_with_all = ["classical", "segments_from"])]
+    pub clustering: Option<crate::segment::Clustering>,
     /// Keep the segmentation's labels: skip the fit-driven refinement (re-assigning points
     /// by the fitted blocks, dropping duplicates, fitting leftovers). For comparisons.
     #[arg(long)]
@@ -105,6 +110,7 @@ pub fn run(args: DetectArgs) -> Result<()> {
         seed: args.seed,
         min_points: 50,
         refine: if args.no_refine { None } else { Some(RefineParams::default()) },
+        clustering: args.clustering,
     };
     let bars = MultiProgress::new();
     let style = ProgressStyle::with_template("{prefix:>8} {bar:40} {percent:>3}%  {elapsed}").unwrap_or_else(|_| ProgressStyle::default_bar());

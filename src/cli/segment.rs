@@ -30,11 +30,17 @@ pub struct SegmentArgs {
     /// Seed of the tile sampling.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Form instances this way instead of the model's own (its `config.json`).
+    #[arg(long, value_enum)]
+    pub clustering: Option<crate::segment::Clustering>,
 }
 
 /// Runs `blockscan segment`.
 pub fn run(args: SegmentArgs) -> Result<()> {
-    let segmenter = Segmenter::load(&args.model)?;
+    let mut segmenter = Segmenter::load(&args.model)?;
+    if let Some(c) = args.clustering {
+        segmenter.config.clustering = c;
+    }
     let inputs = super::parse_inputs(&args.files, None);
     let (scene, _) = Scene::read(&inputs)?;
     let mut points = Vec::new();

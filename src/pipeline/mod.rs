@@ -69,6 +69,9 @@ pub struct DetectOptions {
     pub min_points: usize,
     /// Fit-driven refinement of the segmentation (`None`: the segments' labels are kept).
     pub refine: Option<refine::RefineParams>,
+    /// How the network's outputs become instances, instead of the model's own
+    /// (`config.json`); for comparisons.
+    pub clustering: Option<crate::segment::Clustering>,
 }
 
 /// The pipeline's stages, for progress reports.
@@ -202,7 +205,10 @@ pub fn detect(
         Segmentation::Network(dir) => {
             #[cfg(feature = "learn")]
             {
-                let loaded = crate::segment::infer::Segmenter::load(dir)?;
+                let mut loaded = crate::segment::infer::Segmenter::load(dir)?;
+                if let Some(c) = options.clustering {
+                    loaded.config.clustering = c;
+                }
                 let s = loaded.segment(&points, &sensor, options.seed, &|f| progress(Stage::Segment, f), cancel)?;
                 segmenter = Some(loaded);
                 (s.labels, Some(s.foreground))

@@ -4,6 +4,10 @@
 //!   its block's centre; moved points pile up at the centres, so peaks of their density,
 //!   thinned by non-maximum suppression, are the blocks, and every moved point joins the
 //!   nearest peak.
+//! - [`cluster_regions`]: neighbouring block points whose moved positions agree closely are
+//!   linked into small pure regions, and neighbouring regions merge while the means of
+//!   their moved points agree (the mean of many noisy votes is steady where single votes
+//!   scatter too widely for density peaks).
 //! - [`cluster`] (FPCC's inference): centres are points with a high centre score, thinned
 //!   by greedy 3D non-maximum suppression; every block point joins the centre nearest in
 //!   embedding space among the centres within a 3D radius.
@@ -15,7 +19,20 @@ use glam::Vec3;
 pub fn instances(o: &TileOutputs, config: &SegmentConfig) -> (Vec<i32>, Vec<Vec3>) {
     match config.clustering {
         Clustering::Offset => cluster_offsets(o, &VoteParams::of(config)),
+        Clustering::Regions => cluster_regions(o, &RegionParams::of(config)),
         Clustering::Embedding => cluster(o, &ClusterParams::of(config)),
+    }
+}
+
+impl RegionParams {
+    /// The region-merging thresholds of a model config.
+    pub fn of(c: &SegmentConfig) -> RegionParams {
+        RegionParams {
+            neighbours: c.region_neighbours,
+            link: c.region_link_h as f32,
+            agree: c.region_agree_h as f32,
+            merge: c.region_merge_h as f32,
+        }
     }
 }
 
@@ -127,6 +144,139 @@ pub fn cluster_offsets(o: &TileOutputs, p: &VoteParams) -> (Vec<i32>, Vec<Vec3>)
         labels[i] = best.1;
     }
     (labels, peaks)
+}
+
+/// Region-merging thresholds (distances in reference heights).
+#[derive(Clone, Copy, Debug)]
+pub struct RegionParams {
+    /// Nearest block points each point may link to.
+    pub neighbours: usize,
+    /// … within this distance.
+    pub link: f32,
+    /// Linked points whose moved positions lie closer than this start in one region.
+    pub agree: f32,
+    /// Neighbouring regions whose mean moved positions lie closer than this merge.
+    pub merge: f32,
+}
+
+/// Instance of every point (index into the returned centres, −1 none) and the centres
+/// (tile-local mean moved positions), by region merging: block points are linked to
+/// their nearest block points within [`RegionParams::link`]; links whose two moved
+/// points agree within [`RegionParams::agree`] join regions (connected components), and
+/// then linked regions merge, closest mean moved positions first, while those means lie
+/// within [`RegionParams::merge`]. Deterministic.
+pub fn cluster_regions(o: &TileOutputs, p: &RegionParams) -> (Vec<i32>, Vec<Vec3>) {
+    use kiddo::{ImmutableKdTree, SquaredEuclidean};
+    use std::cmp::Reverse;
+    use std::collections::{BTreeSet, BinaryHeap};
+    let n = o.local.len();
+    let members: Vec<usize> = (0..n).filter(|&i| o.block[i] > 0.5 && o.offset.len() >= 3 * (i + 1)).collect();
+    let mut labels = vec![-1i32; n];
+    let Some(k) = std::num::NonZero::new((p.neighbours + 1).min(members.len())) else { return (labels, Vec::new()) };
+    let moved: Vec<Vec3> = members.iter().map(|&i| o.local[i] + Vec3::from_slice(&o.offset[3 * i..3 * i + 3])).collect();
+    let entries: Vec<[f32; 3]> = members.iter().map(|&i| o.local[i].to_array()).collect();
+    // A tile whose block points cannot be indexed (degenerate) gives no instances: its
+    // points are left to refinement's leftover fitting.
+    let Ok(tree) = ImmutableKdTree::<f32, 3>::new_from_slice(&entries) else { return (labels, Vec::new()) };
+    let link2 = p.link * p.link;
+    let links: Vec<(usize, usize)> = (0..members.len())
+        .flat_map(|a| {
+            tree.query(&entries[a])
+                .nearest_n::<SquaredEuclidean<f32>>(k)
+                .execute()
+                .iter()
+                .filter(|r| r.distance <= link2 && r.item as usize != a)
+                .map(|r| (a, r.item as usize))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let mut parent: Vec<usize> = (0..members.len()).collect();
+    fn root(parent: &mut [usize], mut x: usize) -> usize {
+        while parent[x] != x {
+            parent[x] = parent[parent[x]];
+            x = parent[x];
+        }
+        x
+    }
+    let agree2 = p.agree * p.agree;
+    for &(a, b) in &links {
+        if moved[a].distance_squared(moved[b]) < agree2 {
+            let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+            if ra != rb {
+                parent[ra.max(rb)] = ra.min(rb);
+            }
+        }
+    }
+    // Regions: their moved sums and counts, and which regions are linked.
+    let region: Vec<usize> = (0..members.len()).map(|a| root(&mut parent, a)).collect();
+    let (mut sum, mut count) = (vec![Vec3::ZERO; members.len()], vec![0usize; members.len()]);
+    for (a, &r) in region.iter().enumerate() {
+        sum[r] += moved[a];
+        count[r] += 1;
+    }
+    let mut linked: Vec<BTreeSet<usize>> = vec![BTreeSet::new(); members.len()];
+    for &(a, b) in &links {
+        let (ra, rb) = (region[a], region[b]);
+        if ra != rb {
+            linked[ra].insert(rb);
+            linked[rb].insert(ra);
+        }
+    }
+    let mean = |sum: &[Vec3], count: &[usize], r: usize| sum[r] / count[r].max(1) as f32;
+    let merge2 = p.merge * p.merge;
+    // Candidate merges, closest first (squared distance as ordered bits: non-negative floats).
+    let mut heap: BinaryHeap<Reverse<(u32, usize, usize)>> = BinaryHeap::new();
+    for (ra, others) in linked.iter().enumerate() {
+        for &rb in others.range(ra + 1..) {
+            let d2 = mean(&sum, &count, ra).distance_squared(mean(&sum, &count, rb));
+            if d2 < merge2 {
+                heap.push(Reverse((d2.to_bits(), ra, rb)));
+            }
+        }
+    }
+    let mut alive = vec![true; members.len()];
+    while let Some(Reverse((bits, ra, rb))) = heap.pop() {
+        if !alive[ra] || !alive[rb] {
+            continue;
+        }
+        let d2 = mean(&sum, &count, ra).distance_squared(mean(&sum, &count, rb));
+        if d2.to_bits() != bits {
+            continue;
+        }
+        // rb joins ra.
+        alive[rb] = false;
+        parent[rb] = ra;
+        let (moved_sum, moved_count) = (sum[rb], count[rb]);
+        sum[ra] += moved_sum;
+        count[ra] += moved_count;
+        let moved_links = std::mem::take(&mut linked[rb]);
+        for rc in moved_links {
+            linked[rc].remove(&rb);
+            if rc != ra {
+                linked[rc].insert(ra);
+                linked[ra].insert(rc);
+            }
+        }
+        linked[ra].remove(&rb);
+        for &rc in &linked[ra] {
+            let d2 = mean(&sum, &count, ra).distance_squared(mean(&sum, &count, rc));
+            if d2 < merge2 {
+                heap.push(Reverse((d2.to_bits(), ra.min(rc), ra.max(rc))));
+            }
+        }
+    }
+    // Every member's final region, numbered in order of first appearance.
+    let mut number = vec![-1i32; members.len()];
+    let mut centres = Vec::new();
+    for (a, &i) in members.iter().enumerate() {
+        let r = root(&mut parent, a);
+        if number[r] < 0 {
+            number[r] = centres.len() as i32;
+            centres.push(mean(&sum, &count, r));
+        }
+        labels[i] = number[r];
+    }
+    (labels, centres)
 }
 
 /// Clustering thresholds (3D radii in reference heights).
@@ -266,5 +416,33 @@ mod tests {
         assert!(centres.iter().any(|c| c.distance(Vec3::ZERO) < 0.05) && centres.iter().any(|c| c.distance(Vec3::X * 0.8) < 0.05));
         let truth: Vec<i32> = (0..120).map(|i| 1 + i / 60).collect();
         assert_eq!(match_instances(&labels, &truth, 10), (2, 2, 2));
+    }
+
+    #[test]
+    fn regions_keep_touching_blocks_apart_though_their_votes_scatter() {
+        // Two blocks whose surfaces touch; each point's vote misses its centre by a smooth
+        // error of up to 0.2 (wider than the vote peaks' radius), the same for neighbours.
+        let mut local = Vec::new();
+        let mut offset = Vec::new();
+        for b in 0..2 {
+            let centre = Vec3::new(b as f32 * 0.8, 0.0, 0.0);
+            for i in 0..20 {
+                for j in 0..10 {
+                    let (u, v) = (i as f32 / 20.0 * std::f32::consts::TAU, (j as f32 + 0.5) / 10.0 * std::f32::consts::PI);
+                    let p = centre + Vec3::new(u.cos() * v.sin(), u.sin() * v.sin(), v.cos()) * 0.4;
+                    local.push(p);
+                    let d = centre - p + Vec3::new(0.2 * (1.5 * u).sin(), 0.2 * v.cos(), 0.0);
+                    offset.extend_from_slice(&[d.x, d.y, d.z]);
+                }
+            }
+        }
+        let n = local.len();
+        let (score, block) = (vec![0.0; n], vec![1.0; n]);
+        let o = TileOutputs { local: &local, score: &score, block: &block, embedding: &[], dim: 0, offset: &offset };
+        let truth: Vec<i32> = (0..n as i32).map(|i| 1 + i / 200).collect();
+        let p = RegionParams { neighbours: 8, link: 0.3, agree: 0.08, merge: 0.5 };
+        let (labels, centres) = cluster_regions(&o, &p);
+        assert_eq!(match_instances(&labels, &truth, 10), (2, 2, 2), "{} regions", centres.len());
+        assert_eq!(cluster_regions(&o, &p).0, labels, "deterministic");
     }
 }

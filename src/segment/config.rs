@@ -19,6 +19,9 @@ pub enum Clustering {
     /// Every block point is moved by its predicted offset to the block centre; the moved
     /// points are grouped around density peaks (PointGroup-style voting).
     Offset,
+    /// Neighbouring block points whose moved positions agree form regions; neighbouring
+    /// regions merge while their mean moved positions agree.
+    Regions,
     /// FPCC: centre-score peaks thinned by NMS, points joined by embedding distance.
     Embedding,
 }
@@ -67,6 +70,14 @@ pub struct SegmentConfig {
     pub vote_nms_h: f64,
     /// Offset clustering: a moved point joins the nearest peak within this (× height).
     pub vote_join_h: f64,
+    /// Region clustering: nearest block points each point may link to.
+    pub region_neighbours: usize,
+    /// Region clustering: … within this distance (× height).
+    pub region_link_h: f64,
+    /// Region clustering: linked points whose moved positions agree within this (× height) start in one region.
+    pub region_agree_h: f64,
+    /// Region clustering: linked regions whose mean moved positions agree within this (× height) merge.
+    pub region_merge_h: f64,
     /// Weight of the offset loss.
     pub offset_weight: f64,
     /// Inference: a point joins a centre within this 3D distance (× reference height).
@@ -97,6 +108,10 @@ impl Default for SegmentConfig {
             vote_min_density: 10,
             vote_nms_h: 0.3,
             vote_join_h: 0.35,
+            region_neighbours: 8,
+            region_link_h: 0.15,
+            region_agree_h: 0.08,
+            region_merge_h: 0.5,
             offset_weight: 2.0,
             join_radius_h: 0.8,
             join_embedding: 1.0,

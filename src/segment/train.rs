@@ -126,6 +126,8 @@ const NMS_RADII: [f64; 3] = [0.4, 0.6, 0.8];
 const VOTE_MIN_DENSITIES: [usize; 4] = [5, 10, 20, 40];
 const VOTE_NMS: [f64; 3] = [0.2, 0.3, 0.45];
 const VOTE_JOIN: [f64; 2] = [0.35, 0.5];
+const REGION_AGREE: [f64; 3] = [0.06, 0.08, 0.1];
+const REGION_MERGE: [f64; 3] = [0.4, 0.5, 0.6];
 
 /// Validation figures with the clustering thresholds that gave them.
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
@@ -177,6 +179,13 @@ pub fn validate(model: &SegmentNet, tiles: &[TrainTile], config: &SegmentConfig,
                 }
             }
         }
+        Clustering::Regions => {
+            for &agree in &REGION_AGREE {
+                for &merge in &REGION_MERGE {
+                    candidates.push(SegmentConfig { region_agree_h: agree, region_merge_h: merge, ..config.clone() });
+                }
+            }
+        }
         Clustering::Offset => {
             for &d in &VOTE_MIN_DENSITIES {
                 for &nms in &VOTE_NMS {
@@ -213,6 +222,7 @@ pub fn validate(model: &SegmentNet, tiles: &[TrainTile], config: &SegmentConfig,
 pub fn thresholds(c: &SegmentConfig) -> String {
     match c.clustering {
         Clustering::Offset => format!("offset voting: density ≥ {}, NMS {} H, join {} H", c.vote_min_density, c.vote_nms_h, c.vote_join_h),
+        Clustering::Regions => format!("regions: link {} H, agree {} H, merge {} H", c.region_link_h, c.region_agree_h, c.region_merge_h),
         Clustering::Embedding => format!("centre score > {}, NMS {} H", c.centre_threshold, c.nms_radius_h),
     }
 }
