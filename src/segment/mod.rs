@@ -6,8 +6,9 @@
 //! [`dataset`] (synthetic scenes → tiles with targets) → [`model`] (EdgeConv or PointNet
 //! backbone, heads) → [`loss`] (FPCC's pair embedding loss + smooth-L1 centre loss +
 //! ground BCE + smooth-L1 offsets) → [`train`] (Adam, checkpoints, validation P/R) and
-//! [`cluster`] (points moved by their offsets grouped around density peaks, or FPCC's
-//! centres by score and NMS with points joined in embedding space).
+//! [`cluster`] (points moved by their offsets grouped around density peaks, or regions of
+//! agreeing votes merged by their mean votes, or FPCC's centres by score and NMS with
+//! points joined in embedding space).
 
 pub mod classical;
 pub mod cluster;
