@@ -71,6 +71,14 @@ pub struct TileOutputs<'a> {
     pub offset: &'a [f32],
 }
 
+/// The block points (indices; those with an offset) and each one moved by its predicted
+/// offset to its block's centre.
+fn moved_block_points(o: &TileOutputs) -> (Vec<usize>, Vec<Vec3>) {
+    let members: Vec<usize> = (0..o.local.len()).filter(|&i| o.block[i] > 0.5 && o.offset.len() >= 3 * (i + 1)).collect();
+    let moved = members.iter().map(|&i| o.local[i] + Vec3::from_slice(&o.offset[3 * i..3 * i + 3])).collect();
+    (members, moved)
+}
+
 /// Offset-voting thresholds (radii in reference heights).
 #[derive(Clone, Copy, Debug)]
 pub struct VoteParams {
@@ -88,8 +96,7 @@ pub struct VoteParams {
 /// (tile-local), by offset voting.
 pub fn cluster_offsets(o: &TileOutputs, p: &VoteParams) -> (Vec<i32>, Vec<Vec3>) {
     let n = o.local.len();
-    let members: Vec<usize> = (0..n).filter(|&i| o.block[i] > 0.5 && o.offset.len() >= 3 * (i + 1)).collect();
-    let moved: Vec<Vec3> = members.iter().map(|&i| o.local[i] + Vec3::from_slice(&o.offset[3 * i..3 * i + 3])).collect();
+    let (members, moved) = moved_block_points(o);
     // Density of moved points by a uniform grid of cell = radius (neighbour cells only).
     let r2 = p.radius * p.radius;
     let cell = |v: Vec3| ((v / p.radius.max(1e-3)).floor()).as_ivec3();
@@ -170,10 +177,9 @@ pub fn cluster_regions(o: &TileOutputs, p: &RegionParams) -> (Vec<i32>, Vec<Vec3
     use std::cmp::Reverse;
     use std::collections::{BTreeSet, BinaryHeap};
     let n = o.local.len();
-    let members: Vec<usize> = (0..n).filter(|&i| o.block[i] > 0.5 && o.offset.len() >= 3 * (i + 1)).collect();
+    let (members, moved) = moved_block_points(o);
     let mut labels = vec![-1i32; n];
     let Some(k) = std::num::NonZero::new((p.neighbours + 1).min(members.len())) else { return (labels, Vec::new()) };
-    let moved: Vec<Vec3> = members.iter().map(|&i| o.local[i] + Vec3::from_slice(&o.offset[3 * i..3 * i + 3])).collect();
     let entries: Vec<[f32; 3]> = members.iter().map(|&i| o.local[i].to_array()).collect();
     // A tile whose block points cannot be indexed (degenerate) gives no instances: its
     // points are left to refinement's leftover fitting.
