@@ -276,6 +276,46 @@ fn a_big_block_fitted_as_a_small_one_is_refitted_big() {
     assert!(found_right.iter().all(|r| r.0 && r.1 && !r.2), "per seed (default, bigger fit alone, neither): {found_right:?}");
 }
 
+/// Re-typing starts a bigger type also from the small fit scaled about the points it
+/// explains ([`RefineParams::retype_about_seen`]): a TP8 seen in part by MBES and fitted
+/// as a TP4 that sits in the seen part (the tops of its legs) is re-typed to the TP8 where
+/// it lies; grown about the TP4's origin alone, the TP8 moves the seen surface too far for
+/// the trial's polish to bring it back.
+#[test]
+fn retyping_grows_a_small_fit_about_the_points_it_explains() {
+    const MBES: SensorSim = SensorSim { density_per_m2: 150.0, noise_m: 0.02, view: DVec3::Z };
+    let catalog = shipped_catalog();
+    let (tp4, tp8) = (catalog.get("TP4").unwrap(), catalog.get("TP8").unwrap());
+    let (m4, m8) = (PoseModel::build(tp4, &ModelParams::default()).unwrap(), PoseModel::build(tp8, &ModelParams::default()).unwrap());
+    let models = [&m4, &m8];
+    // Only re-typing can find the TP8: no balls around accepted blocks, no bigger-type fit.
+    let only_retype = RefineParams { rehypothesise_bigger: false, rehypothesise_mbes: false, rehypothesise_unexplained: 1.0, ..RefineParams::default() };
+    let mut found = Vec::new();
+    for seed in 0..6u64 {
+        let rotation = random_rotation(&mut ChaCha8Rng::seed_from_u64(100 + seed));
+        let position = DVec3::new(0.0, 0.0, 1.0);
+        // Seen from above among neighbours: only the soundings more than 0.6 m above the
+        // block's centre (the tops of its upper legs).
+        let (points, _) = simulate(&[Placed { block: tp8, rotation, position }], &MBES, 30 + seed).unwrap();
+        let points: Vec<Vec3> = points.into_iter().filter(|q| q.z > position.z as f32 + 0.6).collect();
+        let sensor = vec![1; points.len()];
+        let survey = Survey::new(&points, &sensor).unwrap();
+        let params = FitParams::default();
+        let Ok(fit) = fit_segment(&points, None, &[&m4], &params, 1) else { continue };
+        let blocks = vec![Fitted { id: 1, model: 0, fit }];
+        let refit = refit_on(&points, &models, &params);
+        let right = |p: &RefineParams| {
+            let (found, _) = refine(&survey, &models, blocks.clone(), &vec![1; points.len()], &vec![true; points.len()], p, &refit);
+            found.iter().any(|f| f.fit.winner().type_name == "TP8" && f.fit.winner().position.distance(position) < 0.1)
+        };
+        found.push((right(&only_retype), right(&RefineParams { retype_about_seen: false, ..only_retype })));
+    }
+    eprintln!("(both starts, the origin only) per seed: {found:?}");
+    assert!(found.len() >= 5);
+    let (both, origin) = (found.iter().filter(|r| r.0).count(), found.iter().filter(|r| r.1).count());
+    assert!(both > origin && both * 2 > found.len(), "per seed (both starts, the origin only): {found:?}");
+}
+
 #[test]
 fn of_two_blocks_that_run_into_each_other_the_better_one_stays() {
     let catalog = shipped_catalog();

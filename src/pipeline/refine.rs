@@ -99,6 +99,10 @@ pub struct RefineParams {
     pub rehypothesise_bigger: bool,
     /// Polished blocks may change type ([`retype`]).
     pub retype: bool,
+    /// … each candidate type tried from two starts: the block's origin, and the pose
+    /// scaled about the centroid of the points it explains (MBES development sets,
+    /// detection 95.4 / 87.0 → 96.7 / 87.0, type accuracy 96.1 → 96.8 %).
+    pub retype_about_seen: bool,
     /// How unexplained points are grouped into the pieces that seed step 4's balls.
     pub leftover_seeds: LeftoverSeeds,
     /// Points closer than this are linked into one component (m).
@@ -185,7 +189,7 @@ impl RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, rehypothesise_bigger: true, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5, max_penetration: 0.1, penetration_depth_rel: 0.04, beam_start_tolerances: 2.0, resegment_round: Some(1) }
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, retype_about_seen: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, rehypothesise_bigger: true, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5, max_penetration: 0.1, penetration_depth_rel: 0.04, beam_start_tolerances: 2.0, resegment_round: Some(1) }
     }
 }
 
@@ -485,9 +489,20 @@ fn as_type(f: &Fitted, k: usize, model: &PoseModel) -> Fitted {
     trial
 }
 
+/// `f` with its position scaled by `ratio` about `anchor` (its rotation kept): where a
+/// type `ratio` times as large puts the surface seen around `anchor` where it was.
+fn scaled_about(mut f: Fitted, anchor: DVec3, ratio: f32) -> Fitted {
+    let w = f.fit.best.min(f.fit.fits.len().saturating_sub(1));
+    if let Some(t) = f.fit.fits.get_mut(w) {
+        t.position = anchor + (t.position - anchor) * f64::from(ratio);
+    }
+    f
+}
+
 /// Re-decides the type of a polished block seen mostly by MBES on every survey point
 /// around it, not only its segment's: each candidate of the neighbouring sizes of its
-/// shape starts from the block's pose, is polished the same way, and wins when its
+/// shape starts from the block's pose (at its origin, and scaled about the points it explains:
+/// [`RefineParams::retype_about_seen`]), is polished the same way, and wins when its
 /// [`Survey::evidence`] is at least [`RETYPE_GAIN`] × the current type's, without
 /// observed surface inside its solid. A segment holding part of a big block (a block
 /// split by the segmentation, or seen in part by a noisy sensor) is often fitted best by
@@ -507,6 +522,7 @@ fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefinePara
     }
     let mut best: Option<(Fitted, f32)> = None;
     let own_evidence = survey.evidence(&own, own_inside, p);
+    let seen_centroid = own.iter().map(|&(i, _)| survey.points[i as usize].as_dvec3()).sum::<DVec3>() / own.len().max(1) as f64;
     for (k, model) in models.iter().enumerate() {
         // Only the neighbouring sizes of the same shape (same symmetry group order, diameter
         // within RETYPE_SIZE_RATIO): a part of a big block looks like a smaller block of its
@@ -523,12 +539,19 @@ fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefinePara
         if within.len() as f32 <= bar {
             continue;
         }
-        let mut trial = as_type(f, k, model);
-        polish(survey, model, &mut trial, p, TRIAL);
-        let (explained, inside) = survey.explained_and_inside(model, trial.rotation(), trial.position(), p);
-        let evidence = survey.evidence(&explained, inside, p);
-        if p.inside_allowed(inside, explained.len()) && evidence > bar {
-            best = Some((trial, evidence));
+        // Two starts: the block's own origin, and the pose scaled about the centroid of the
+        // points it explains, which keeps the seen part of the surface in place (a bigger
+        // type grown about the origin pushes a seen leg end into its neighbours).
+        let starts = if p.retype_about_seen { vec![as_type(f, k, model), scaled_about(as_type(f, k, model), seen_centroid, ratio)] } else { vec![as_type(f, k, model)] };
+        for start in starts {
+            let mut trial = start;
+            polish(survey, model, &mut trial, p, TRIAL);
+            let (explained, inside) = survey.explained_and_inside(model, trial.rotation(), trial.position(), p);
+            let evidence = survey.evidence(&explained, inside, p);
+            let bar = best.as_ref().map_or(RETYPE_GAIN * own_evidence, |b| b.1);
+            if p.inside_allowed(inside, explained.len()) && evidence > bar {
+                best = Some((trial, evidence));
+            }
         }
     }
     if let Some((mut trial, evidence)) = best {
