@@ -99,9 +99,9 @@ pub struct RefineParams {
     pub rehypothesise_bigger: bool,
     /// Polished blocks may change type ([`retype`]).
     pub retype: bool,
-    /// … each candidate type tried from two starts: the block's origin, and the pose
-    /// scaled about the centroid of the points it explains (MBES development sets,
-    /// detection 95.4 / 87.0 → 96.7 / 87.0, type accuracy 96.1 → 96.8 %).
+    /// … each candidate type tried from the block's pose scaled about the centroid of the
+    /// points it explains, not about its origin (MBES development sets, detection
+    /// 95.4 / 87.0 → 96.8 / 86.8, type accuracy 96.1 → 96.8 %).
     pub retype_about_seen: bool,
     /// How unexplained points are grouped into the pieces that seed step 4's balls.
     pub leftover_seeds: LeftoverSeeds,
@@ -368,6 +368,27 @@ impl<'a> Survey<'a> {
         close - RETYPE_INSIDE_PENALTY * inside as f32
     }
 
+    /// An upper bound of [`Self::evidence`] of a posed block, without marching beams or
+    /// counting points inside: the closeness of every point within tolerance of its
+    /// surface. A trial whose bound does not beat a bar cannot win.
+    pub fn evidence_bound(&self, model: &PoseModel, rotation: DMat3, position: DVec3, p: &RefineParams) -> f32 {
+        let reach = 0.5 * model.diameter + p.mbes_tolerance_m.max(p.uav_tolerance_m);
+        let rt = rotation.transpose();
+        let found = self.tree.query(&position.as_vec3().to_array()).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();
+        found
+            .iter()
+            .map(|n| {
+                let i = n.item as usize;
+                let tol = self.tolerance(i, p);
+                let x = (rt * (self.points[i].as_dvec3() - position)).as_vec3();
+                match model.surface.side(x, tol) {
+                    Side::Within(d) => 1.0 - (d / tol).powi(2),
+                    _ => 0.0,
+                }
+            })
+            .sum()
+    }
+
     /// [`Self::explained`], and the number of points inside the posed solid deeper than
     /// the tolerance: observed surface inside a block means the block is not there (a fit
     /// sunk into the ground or spanning two blocks).
@@ -501,7 +522,7 @@ fn scaled_about(mut f: Fitted, anchor: DVec3, ratio: f32) -> Fitted {
 
 /// Re-decides the type of a polished block seen mostly by MBES on every survey point
 /// around it, not only its segment's: each candidate of the neighbouring sizes of its
-/// shape starts from the block's pose (at its origin, and scaled about the points it explains:
+/// shape starts from the block's pose (scaled about the points it explains:
 /// [`RefineParams::retype_about_seen`]), is polished the same way, and wins when its
 /// [`Survey::evidence`] is at least [`RETYPE_GAIN`] × the current type's, without
 /// observed surface inside its solid. A segment holding part of a big block (a block
@@ -539,19 +560,18 @@ fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefinePara
         if within.len() as f32 <= bar {
             continue;
         }
-        // Two starts: the block's own origin, and the pose scaled about the centroid of the
-        // points it explains, which keeps the seen part of the surface in place (a bigger
-        // type grown about the origin pushes a seen leg end into its neighbours).
-        let starts = if p.retype_about_seen { vec![as_type(f, k, model), scaled_about(as_type(f, k, model), seen_centroid, ratio)] } else { vec![as_type(f, k, model)] };
-        for start in starts {
-            let mut trial = start;
-            polish(survey, model, &mut trial, p, TRIAL);
-            let (explained, inside) = survey.explained_and_inside(model, trial.rotation(), trial.position(), p);
-            let evidence = survey.evidence(&explained, inside, p);
-            let bar = best.as_ref().map_or(RETYPE_GAIN * own_evidence, |b| b.1);
-            if p.inside_allowed(inside, explained.len()) && evidence > bar {
-                best = Some((trial, evidence));
-            }
+        // The trial starts scaled about the centroid of the points the block explains,
+        // which keeps the seen part of its surface in place: grown about the block's
+        // origin, a bigger type pushes a seen leg end into its neighbours.
+        let mut trial = if p.retype_about_seen { scaled_about(as_type(f, k, model), seen_centroid, ratio) } else { as_type(f, k, model) };
+        polish(survey, model, &mut trial, p, TRIAL);
+        if survey.evidence_bound(model, trial.rotation(), trial.position(), p) <= bar {
+            continue;
+        }
+        let (explained, inside) = survey.explained_and_inside(model, trial.rotation(), trial.position(), p);
+        let evidence = survey.evidence(&explained, inside, p);
+        if p.inside_allowed(inside, explained.len()) && evidence > bar {
+            best = Some((trial, evidence));
         }
     }
     if let Some((mut trial, evidence)) = best {
