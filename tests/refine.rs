@@ -276,10 +276,10 @@ fn a_big_block_fitted_as_a_small_one_is_refitted_big() {
     assert!(found_right.iter().all(|r| r.0 && r.1 && !r.2), "per seed (default, bigger fit alone, neither): {found_right:?}");
 }
 
-/// Re-typing starts a bigger type from the small fit scaled about the points it explains
-/// ([`RefineParams::retype_about_seen`]): a TP8 seen in part by MBES and fitted as a TP4
-/// that sits in the seen part (the tops of its legs) is re-typed to the TP8 where it lies;
-/// grown about the TP4's origin instead, the TP8 moves the seen surface too far for the
+/// Re-typing starts a bigger type also from the small fit scaled about the points it
+/// explains ([`RefineParams::retype_about_seen`]): a TP8 seen in part by MBES and fitted as
+/// a TP4 that sits in the seen part (the tops of its legs) is re-typed to the TP8 where it
+/// lies; grown about the TP4's origin alone, the TP8 moves the seen surface too far for the
 /// trial's polish to bring it back.
 #[test]
 fn retyping_grows_a_small_fit_about_the_points_it_explains() {
@@ -310,10 +310,10 @@ fn retyping_grows_a_small_fit_about_the_points_it_explains() {
         };
         found.push((right(&only_retype), right(&RefineParams { retype_about_seen: false, ..only_retype })));
     }
-    eprintln!("(about the seen points, about the origin) per seed: {found:?}");
+    eprintln!("(both starts, the origin alone) per seed: {found:?}");
     assert!(found.len() >= 5);
     let (seen, origin) = (found.iter().filter(|r| r.0).count(), found.iter().filter(|r| r.1).count());
-    assert!(seen > origin && seen * 2 > found.len(), "per seed (about the seen points, about the origin): {found:?}");
+    assert!(seen > origin && seen * 2 > found.len(), "per seed (both starts, the origin alone): {found:?}");
 }
 
 #[test]

@@ -99,9 +99,9 @@ pub struct RefineParams {
     pub rehypothesise_bigger: bool,
     /// Polished blocks may change type ([`retype`]).
     pub retype: bool,
-    /// … each candidate type tried from the block's pose scaled about the centroid of the
-    /// points it explains, not about its origin (MBES development sets, detection
-    /// 95.4 / 87.0 → 96.8 / 86.8, type accuracy 96.1 → 96.8 %).
+    /// … each candidate type tried also from the block's pose scaled about the centroid of
+    /// the points it explains, not only about its origin (MBES development sets, detection
+    /// 95.4 / 87.0 → 96.7 / 87.0, type accuracy 96.1 → 96.8 %).
     pub retype_about_seen: bool,
     /// How unexplained points are grouped into the pieces that seed step 4's balls.
     pub leftover_seeds: LeftoverSeeds,
@@ -522,8 +522,8 @@ fn scaled_about(mut f: Fitted, anchor: DVec3, ratio: f32) -> Fitted {
 
 /// Re-decides the type of a polished block seen mostly by MBES on every survey point
 /// around it, not only its segment's: each candidate of the neighbouring sizes of its
-/// shape starts from the block's pose (scaled about the points it explains:
-/// [`RefineParams::retype_about_seen`]), is polished the same way, and wins when its
+/// shape starts from the block's pose (at its origin, and scaled about the points it
+/// explains: [`RefineParams::retype_about_seen`]), is polished the same way, and wins when its
 /// [`Survey::evidence`] is at least [`RETYPE_GAIN`] × the current type's, without
 /// observed surface inside its solid. A segment holding part of a big block (a block
 /// split by the segmentation, or seen in part by a noisy sensor) is often fitted best by
@@ -560,18 +560,24 @@ fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefinePara
         if within.len() as f32 <= bar {
             continue;
         }
-        // The trial starts scaled about the centroid of the points the block explains,
-        // which keeps the seen part of its surface in place: grown about the block's
-        // origin, a bigger type pushes a seen leg end into its neighbours.
-        let mut trial = if p.retype_about_seen { scaled_about(as_type(f, k, model), seen_centroid, ratio) } else { as_type(f, k, model) };
-        polish(survey, model, &mut trial, p, TRIAL);
-        if survey.evidence_bound(model, trial.rotation(), trial.position(), p) <= bar {
-            continue;
+        // Two starts: the block's origin, and the pose scaled about the centroid of the
+        // points it explains, which keeps the seen part of its surface in place (grown
+        // about the origin, a bigger type pushes a seen leg end into its neighbours).
+        let mut starts = vec![as_type(f, k, model)];
+        if p.retype_about_seen {
+            starts.push(scaled_about(as_type(f, k, model), seen_centroid, ratio));
         }
-        let (explained, inside) = survey.explained_and_inside(model, trial.rotation(), trial.position(), p);
-        let evidence = survey.evidence(&explained, inside, p);
-        if p.inside_allowed(inside, explained.len()) && evidence > bar {
-            best = Some((trial, evidence));
+        for mut trial in starts {
+            polish(survey, model, &mut trial, p, TRIAL);
+            let bar = best.as_ref().map_or(RETYPE_GAIN * own_evidence, |b| b.1);
+            if survey.evidence_bound(model, trial.rotation(), trial.position(), p) <= bar {
+                continue;
+            }
+            let (explained, inside) = survey.explained_and_inside(model, trial.rotation(), trial.position(), p);
+            let evidence = survey.evidence(&explained, inside, p);
+            if p.inside_allowed(inside, explained.len()) && evidence > bar {
+                best = Some((trial, evidence));
+            }
         }
     }
     if let Some((mut trial, evidence)) = best {
