@@ -14,10 +14,17 @@ use rand_chacha::ChaCha8Rng;
 use std::path::Path;
 
 const UAV: SensorSim = SensorSim { density_per_m2: 500.0, noise_m: 0.015, view: DVec3::Z };
+/// A sparse MBES swath over a block.
+const SPARSE_MBES: SensorSim = SensorSim { density_per_m2: 150.0, noise_m: 0.02, view: DVec3::Z };
 
 /// The shipped block catalog.
 fn shipped_catalog() -> Catalog {
     Catalog::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/blocks/catalog.toml")).unwrap()
+}
+
+/// The pose model of a block type, default parameters.
+fn model_of(block: &blockscan::catalog::BlockType) -> PoseModel {
+    PoseModel::build(block, &ModelParams::default()).unwrap()
 }
 
 /// Refinement's `refit`: PPF + ICP on the given survey points, the winner's model index
@@ -217,7 +224,7 @@ fn type_evidence_weighs_closeness_and_surface_inside() {
     const MBES: SensorSim = SensorSim { density_per_m2: 300.0, noise_m: 0.01, view: DVec3::Z };
     let catalog = shipped_catalog();
     let (tp4, tp8) = (catalog.get("TP4").unwrap(), catalog.get("TP8").unwrap());
-    let (m4, m8) = (PoseModel::build(tp4, &ModelParams::default()).unwrap(), PoseModel::build(tp8, &ModelParams::default()).unwrap());
+    let (m4, m8) = (model_of(tp4), model_of(tp8));
     let rotation = random_rotation(&mut ChaCha8Rng::seed_from_u64(3));
     let position = DVec3::new(0.0, 0.0, 1.0);
     let (points, _) = simulate(&[Placed { block: tp4, rotation, position }], &MBES, 5).unwrap();
@@ -242,17 +249,16 @@ fn type_evidence_weighs_closeness_and_surface_inside() {
 /// which replaces it: refinement ends with the TP8 where it lies.
 #[test]
 fn a_big_block_fitted_as_a_small_one_is_refitted_big() {
-    const MBES: SensorSim = SensorSim { density_per_m2: 150.0, noise_m: 0.02, view: DVec3::Z };
     let catalog = shipped_catalog();
     let (tp4, tp8) = (catalog.get("TP4").unwrap(), catalog.get("TP8").unwrap());
-    let (m4, m8) = (PoseModel::build(tp4, &ModelParams::default()).unwrap(), PoseModel::build(tp8, &ModelParams::default()).unwrap());
+    let (m4, m8) = (model_of(tp4), model_of(tp8));
     let models = [&m4, &m8];
     let mut found_right = Vec::new();
     for seed in 0..4u64 {
         let rotation = random_rotation(&mut ChaCha8Rng::seed_from_u64(seed));
         let position = DVec3::new(0.0, 0.0, 1.0);
         // Seen in part: the soundings of one half are lost (shadowed by neighbours).
-        let (points, _) = simulate(&[Placed { block: tp8, rotation, position }], &MBES, 5 + seed).unwrap();
+        let (points, _) = simulate(&[Placed { block: tp8, rotation, position }], &SPARSE_MBES, 5 + seed).unwrap();
         let points: Vec<Vec3> = points.into_iter().filter(|q| q.x > 0.0).collect();
         let sensor = vec![1; points.len()];
         let survey = Survey::new(&points, &sensor).unwrap();
@@ -283,10 +289,9 @@ fn a_big_block_fitted_as_a_small_one_is_refitted_big() {
 /// trial's polish to bring it back.
 #[test]
 fn retyping_grows_a_small_fit_about_the_points_it_explains() {
-    const MBES: SensorSim = SensorSim { density_per_m2: 150.0, noise_m: 0.02, view: DVec3::Z };
     let catalog = shipped_catalog();
     let (tp4, tp8) = (catalog.get("TP4").unwrap(), catalog.get("TP8").unwrap());
-    let (m4, m8) = (PoseModel::build(tp4, &ModelParams::default()).unwrap(), PoseModel::build(tp8, &ModelParams::default()).unwrap());
+    let (m4, m8) = (model_of(tp4), model_of(tp8));
     let models = [&m4, &m8];
     // Only re-typing can find the TP8: no balls around accepted blocks, no bigger-type fit.
     let only_retype = RefineParams { rehypothesise_bigger: false, rehypothesise_mbes: false, rehypothesise_unexplained: 1.0, ..RefineParams::default() };
@@ -296,7 +301,7 @@ fn retyping_grows_a_small_fit_about_the_points_it_explains() {
         let position = DVec3::new(0.0, 0.0, 1.0);
         // Seen from above among neighbours: only the soundings more than 0.6 m above the
         // block's centre (the tops of its upper legs).
-        let (points, _) = simulate(&[Placed { block: tp8, rotation, position }], &MBES, 30 + seed).unwrap();
+        let (points, _) = simulate(&[Placed { block: tp8, rotation, position }], &SPARSE_MBES, 30 + seed).unwrap();
         let points: Vec<Vec3> = points.into_iter().filter(|q| q.z > position.z as f32 + 0.6).collect();
         let sensor = vec![1; points.len()];
         let survey = Survey::new(&points, &sensor).unwrap();
