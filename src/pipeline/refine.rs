@@ -563,9 +563,10 @@ fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefinePara
         // Two starts: the block's origin, and the pose scaled about the centroid of the
         // points it explains, which keeps the seen part of its surface in place (grown
         // about the origin, a bigger type pushes a seen leg end into its neighbours).
-        let mut starts = vec![as_type(f, k, model)];
+        let at_origin = as_type(f, k, model);
+        let mut starts = vec![at_origin.clone()];
         if p.retype_about_seen {
-            starts.push(scaled_about(as_type(f, k, model), seen_centroid, ratio));
+            starts.push(scaled_about(at_origin, seen_centroid, ratio));
         }
         for mut trial in starts {
             polish(survey, model, &mut trial, p, TRIAL);
