@@ -293,6 +293,33 @@ fn detection_can_be_limited_to_the_types_placed_on_the_section() {
 }
 
 #[test]
+fn seeded_runs_are_a_setting_of_the_session() {
+    let mut h = sample_app();
+    assert_eq!(h.app().session.detection_runs, 1, "one run by default");
+    h.apply(&Action::DetectRuns { runs: 0 }).unwrap();
+    assert!(h.app().session.last_error().is_some_and(|e| e.contains("0 is not between 1 and 9")), "{:?}", h.app().session.last_error());
+    assert_eq!(h.app().session.detection_runs, 1, "a bad request changes nothing");
+    h.apply(&Action::DetectRuns { runs: 2 }).unwrap();
+    assert_eq!(h.app().session.detection_runs, 2);
+    // The menu's choice is the same setting.
+    h.harness.get_by_label("Pipeline").click();
+    h.settle().unwrap();
+    h.harness.get_by_label("Seeded runs").click();
+    h.settle().unwrap();
+    h.harness.get_by_label_contains("3 (finds more").click();
+    h.settle().unwrap();
+    assert_eq!(h.app().session.detection_runs, 3);
+    // It is saved with the session and restored from it.
+    let dir = tempfile::tempdir().unwrap();
+    let saved = dir.path().join("s.json");
+    h.apply(&Action::SaveSession { path: saved.clone() }).unwrap();
+    assert_eq!(blockscan::app::state::SessionFile::read(&saved).unwrap().detection_runs, 3);
+    let mut other = sample_app();
+    other.command(Command::OpenSession(saved)).unwrap();
+    assert_eq!(other.app().session.detection_runs, 3);
+}
+
+#[test]
 fn exports_csv_labelled_cloud_and_meshes() {
     let mut h = sample_app();
     let dir = tempfile::tempdir().unwrap();

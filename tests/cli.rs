@@ -133,6 +133,43 @@ fn detect_takes_segments_from_a_field_of_the_inputs() {
     assert!(!out.status.success());
 }
 
+/// `--runs 2`: pose and refinement twice with different seeds, the blocks merged; as many
+/// blocks as one run finds, every label naming a plan block, the same plan every time.
+#[test]
+fn detect_merges_seeded_runs() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let run = |name: &str| {
+        let plan_path = dir.path().join(name);
+        let labels_path = dir.path().join(format!("{name}.ply"));
+        let out = blockscan()
+            .current_dir(root())
+            .args(["detect", "assets/samples/sample_uav.ply", "assets/samples/sample_mbes.xyz", "--types", "TP4,TP8", "--segments-from", "instance", "--runs", "2", "--out"])
+            .arg(&plan_path)
+            .arg("--labels")
+            .arg(&labels_path)
+            .output()
+            .expect("run");
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let plan = blockscan::plan::read_plan(&plan_path).expect("plan");
+        let (labels, _) = blockscan::cloud::read_cloud(&labels_path, None).expect("labels");
+        let inst = labels.field("instance").expect("instance field");
+        for i in 0..labels.len() {
+            let id = inst.values.get_f64(i).unwrap_or(-2.0) as i64;
+            assert!(id == -1 || plan.block(id as u32).is_some(), "label {id} has no block");
+        }
+        plan
+    };
+    let plan = run("a.json");
+    let truth = blockscan::plan::read_plan(&root().join("assets/samples/sample_truth.json")).expect("truth");
+    assert!(plan.blocks.len() >= truth.blocks.len() - 1 && plan.blocks.len() <= truth.blocks.len(), "{} blocks of {}", plan.blocks.len(), truth.blocks.len());
+    let again = run("b.json");
+    let poses = |p: &blockscan::plan::Plan| p.blocks.iter().map(|b| (b.type_name.clone(), b.position)).collect::<Vec<_>>();
+    assert_eq!(poses(&plan), poses(&again));
+    // Zero runs is refused.
+    let out = blockscan().current_dir(root()).args(["detect", "assets/samples/sample_uav.ply", "--runs", "0", "--out"]).arg(dir.path().join("c.json")).output().expect("run");
+    assert!(!out.status.success());
+}
+
 #[test]
 fn detect_runs_the_whole_job_on_the_sample() {
     let dir = tempfile::tempdir().expect("tmp");

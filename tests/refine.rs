@@ -431,3 +431,56 @@ fn leftovers_segmented_afresh_are_fitted_in_their_round() {
     assert!(calls.lock().unwrap().is_empty());
     assert!(refine(&survey, &models, Vec::new(), &segments, &foreground, &no_balls, &refit).0.is_empty());
 }
+
+/// Seeded runs merged: blocks both runs found stay once each (ids unique, every point
+/// given to one of them); a block only one run found stays when that run gave it enough
+/// points, and goes when it did not.
+#[test]
+fn merged_runs_keep_what_the_runs_agree_on() {
+    use blockscan::pipeline::refine::{MergeRule, merge_runs};
+    let (model, points, truth, positions, _) = four_in_a_row();
+    let models = [&model];
+    let sensor = vec![0; points.len()];
+    let survey = Survey::new(&points, &sensor).unwrap();
+    let segments = vec![0; points.len()];
+    let foreground = vec![true; points.len()];
+    let first: Vec<Vec3> = points.iter().zip(&truth).filter(|(_, t)| **t == 0).map(|(p, _)| *p).collect();
+    let params = FitParams::default();
+    let fit = fit_segment(&first, None, &models, &params, 1).unwrap();
+    let refit = refit_on(&points, &models, &params);
+    let p = RefineParams::default();
+    let (a, a_labels) = refine(&survey, &models, vec![Fitted { id: 1, model: 0, fit }], &segments, &foreground, &p, &refit);
+    assert_eq!(a.len(), 4);
+    // The second run: the same blocks 5 mm off, but the last one is missing.
+    let nearest = |f: &Fitted, q: DVec3| f.fit.winner().position.distance(q);
+    let last = a.iter().position(|f| nearest(f, positions[3]) < 0.05).unwrap();
+    let mut b: Vec<Fitted> = a.clone();
+    for f in &mut b {
+        let w = f.fit.best;
+        f.fit.fits[w].position.x += 0.005;
+    }
+    let lone_id = a[last].id;
+    b.remove(last);
+    let b_labels: Vec<i32> = a_labels.iter().map(|&l| if l == lone_id { -1 } else { l }).collect();
+    let rule = MergeRule::majority(2);
+    assert_eq!(rule.min_votes, 2);
+    let lone_points = a_labels.iter().filter(|&&l| l == lone_id).count();
+    assert!(lone_points >= rule.alone_min_points, "the lone block has {lone_points} points");
+
+    // Enough points alone: all four blocks, once each.
+    let (merged, labels) = merge_runs(&survey, &models, vec![(a.clone(), a_labels.clone()), (b.clone(), b_labels.clone())], &foreground, &p, &rule);
+    assert_eq!(merged.len(), 4, "{:?}", merged.iter().map(|f| f.fit.winner().position).collect::<Vec<_>>());
+    for q in &positions {
+        assert!(merged.iter().any(|f| nearest(f, *q) < 0.02), "no block at {q:?}");
+    }
+    let ids: std::collections::HashSet<i32> = merged.iter().map(|f| f.id).collect();
+    assert_eq!(ids.len(), 4);
+    let given = labels.iter().filter(|l| ids.contains(l)).count();
+    assert!(given as f64 > 0.95 * points.len() as f64, "{given} of {} points given to a block", points.len());
+
+    // A lone block needs more points than it has: it goes, the three both runs found stay.
+    let strict = MergeRule { alone_min_points: lone_points + 1, ..rule };
+    let (merged, _) = merge_runs(&survey, &models, vec![(a, a_labels), (b, b_labels)], &foreground, &p, &strict);
+    assert_eq!(merged.len(), 3);
+    assert!(merged.iter().all(|f| nearest(f, positions[3]) > 0.5));
+}

@@ -99,6 +99,11 @@ pub enum Action {
         /// Type names.
         types: Vec<String>,
     },
+    /// Seeded runs of pose and refinement per detection.
+    DetectRuns {
+        /// 1 to 9.
+        runs: usize,
+    },
     /// Export (kind from the extension: .json, .csv, .ply, .obj).
     Export {
         /// File.
@@ -365,6 +370,7 @@ pub fn command_for(app: &App, a: &Action) -> Result<Command> {
         Action::OpenPlan { path } => Command::OpenPlan(path.clone()),
         Action::RunPipeline => Command::RunPipeline,
         Action::DetectTypes { types } => Command::DetectTypes(types.clone()),
+        Action::DetectRuns { runs } => Command::DetectRuns(*runs),
         Action::Export { path } => {
             let kind = ExportKind::from_path(path)
                 .ok_or_else(|| anyhow!("{}: unknown export kind (use .json, .csv, .ply or .obj)", path.display()))?;

@@ -319,7 +319,7 @@ pub fn default_model_dir() -> PathBuf {
 /// — (2) segmentation (the trained network when `assets/models/segment` exists, else the
 /// classical region growing) and (3) pose and type by PPF + ICP — the same function as
 /// `blockscan detect`. Without a catalog only the statistics run.
-pub fn run_pipeline(scene: Arc<Scene>, catalog: Option<Arc<Catalog>>, types: Option<Vec<String>>, r: &Reporter) -> Result<JobOutput, JobError> {
+pub fn run_pipeline(scene: Arc<Scene>, catalog: Option<Arc<Catalog>>, types: Option<Vec<String>>, runs: usize, r: &Reporter) -> Result<JobOutput, JobError> {
     use crate::pipeline::{DetectOptions, Segmentation, Stage};
     use std::sync::atomic::AtomicU8;
     const STAGES: usize = 3;
@@ -354,6 +354,9 @@ pub fn run_pipeline(scene: Arc<Scene>, catalog: Option<Arc<Catalog>>, types: Opt
         r.log("segmentation: no trained network shipped; classical region growing");
         Segmentation::Classical(Default::default())
     };
+    if runs > 1 {
+        r.log(format!("pose and refinement: {runs} seeded runs, merged"));
+    }
     let options = DetectOptions {
         segmentation,
         types,
@@ -363,6 +366,7 @@ pub fn run_pipeline(scene: Arc<Scene>, catalog: Option<Arc<Catalog>>, types: Opt
         min_points: 50,
         refine: Some(Default::default()),
         clustering: None,
+        runs,
     };
     r.stage(1, STAGES, "segment blocks");
     let current = AtomicU8::new(1);

@@ -47,6 +47,8 @@ pub enum Command {
     RunPipeline,
     /// Detect only these catalog types (empty: all of them).
     DetectTypes(Vec<String>),
+    /// Seeded runs of pose and refinement per detection (1 to [`state::MAX_DETECTION_RUNS`]).
+    DetectRuns(usize),
     /// Cancel the running job.
     Cancel,
     /// Select a block, or nothing.
@@ -294,11 +296,20 @@ impl App {
             Command::RunPipeline => match (s.scene.clone(), s.detection_types()) {
                 (Some(scene), Ok(types)) => {
                     let catalog = s.catalog.clone();
-                    self.queue_job("run pipeline", Box::new(move |r| jobs::run_pipeline(scene, catalog, types, r)))
+                    let runs = s.detection_runs;
+                    self.queue_job("run pipeline", Box::new(move |r| jobs::run_pipeline(scene, catalog, types, runs, r)))
                 }
                 (None, _) => s.log(Level::Error, "run pipeline: open survey clouds first"),
                 (_, Err(e)) => s.log(Level::Error, format!("run pipeline: {e}")),
             },
+            Command::DetectRuns(runs) => {
+                if (1..=state::MAX_DETECTION_RUNS).contains(&runs) {
+                    s.detection_runs = runs;
+                    s.log(Level::Info, format!("detection: {runs} seeded run{}", if runs == 1 { "" } else { "s" }));
+                } else {
+                    s.log(Level::Error, format!("detection runs: {runs} is not between 1 and {}", state::MAX_DETECTION_RUNS));
+                }
+            }
             Command::DetectTypes(types) => {
                 let known: Vec<String> = s.catalog.as_ref().map(|c| c.blocks.iter().map(|b| b.name.clone()).collect()).unwrap_or_default();
                 match types.iter().find(|t| !known.contains(t)) {
@@ -383,6 +394,7 @@ impl App {
         self.session.history = f.history;
         self.session.select(f.selection);
         self.session.excluded_types = f.excluded_types;
+        self.session.detection_runs = f.detection_runs.clamp(1, state::MAX_DETECTION_RUNS);
         if !inputs.is_empty() {
             self.execute(Command::OpenClouds(inputs));
         }

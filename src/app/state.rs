@@ -60,7 +60,13 @@ pub struct Session {
     /// Catalog types left out of detection: the types not placed on this section (fewer
     /// candidates are faster and give fewer wrong types). None left out by default.
     pub excluded_types: std::collections::BTreeSet<String>,
+    /// Seeded runs of pose and refinement per detection ([`crate::pipeline::DetectOptions::runs`]):
+    /// 1 is fastest; 3 finds more of the partly seen (MBES) blocks for about 3 × the time.
+    pub detection_runs: usize,
 }
+
+/// The most seeded runs a detection may ask for.
+pub const MAX_DETECTION_RUNS: usize = 9;
 
 impl Default for Session {
     fn default() -> Self {
@@ -77,6 +83,7 @@ impl Default for Session {
             plan_generation: 1,
             unsaved_edits: 0,
             excluded_types: Default::default(),
+            detection_runs: 1,
         }
     }
 }
@@ -241,6 +248,7 @@ impl Session {
             history: self.history.clone(),
             selection: self.selection,
             excluded_types: self.excluded_types.clone(),
+            detection_runs: self.detection_runs,
         }
     }
 }
@@ -277,6 +285,13 @@ pub struct SessionFile {
     /// Catalog types left out of detection ([`Session::excluded_types`]).
     #[serde(default)]
     pub excluded_types: std::collections::BTreeSet<String>,
+    /// Seeded runs per detection ([`Session::detection_runs`]).
+    #[serde(default = "one_run")]
+    pub detection_runs: usize,
+}
+
+fn one_run() -> usize {
+    1
 }
 
 impl SessionFile {

@@ -41,6 +41,9 @@ pub struct DetectBench {
     /// survey's own density): a region of an exact size.
     #[arg(long)]
     pub region: Option<usize>,
+    /// Seeded runs of pose and refinement (`detect --runs`).
+    #[arg(long, default_value_t = 1)]
+    pub runs: usize,
 }
 
 /// The values where `keep` is set.
@@ -170,6 +173,7 @@ pub fn run(args: DetectBench) -> Result<()> {
         min_points: 50,
         refine: Some(RefineParams::default()),
         clustering: None,
+        runs: args.runs,
     };
     let t = Instant::now();
     let d = detect(&scene, &catalog, &args.catalog.display().to_string(), &options, &|_, _| {}, &cancel)?;

@@ -69,6 +69,11 @@ pub struct DetectArgs {
     /// Seed of every random choice.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Run pose and refinement this many times with different seeds and keep the blocks
+    /// most runs agree on (or that one run gives many points): fewer wrong and more found
+    /// blocks on partial (MBES) views, for about this many times the pose and refinement time.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=9))]
+    pub runs: u16,
 }
 
 /// The segmentation asked for: `--segments-from FIELD`, `--classical`, `--model DIR`, the
@@ -111,6 +116,7 @@ pub fn run(args: DetectArgs) -> Result<()> {
         min_points: 50,
         refine: if args.no_refine { None } else { Some(RefineParams::default()) },
         clustering: args.clustering,
+        runs: usize::from(args.runs),
     };
     let bars = MultiProgress::new();
     let style = ProgressStyle::with_template("{prefix:>8} {bar:40} {percent:>3}%  {elapsed}").unwrap_or_else(|_| ProgressStyle::default_bar());

@@ -72,6 +72,14 @@ pub struct DetectOptions {
     /// How the network's outputs become instances, instead of the model's own
     /// (`config.json`); for comparisons.
     pub clustering: Option<crate::segment::Clustering>,
+    /// Pose and refinement run this many times with different seeds, and the blocks
+    /// most runs agree on are kept ([`refine::merge_runs`]); 1 runs them once.
+    pub runs: usize,
+}
+
+/// The seed of run `run` of [`DetectOptions::runs`] (run 0 keeps the given seed).
+pub fn run_seed(seed: u64, run: usize) -> u64 {
+    seed ^ (run as u64).wrapping_mul(0xD1B5_4A32_D192_ED03)
 }
 
 /// The pipeline's stages, for progress reports.
@@ -201,7 +209,7 @@ pub fn detect(
     progress(Stage::Segment, 0.0);
     #[cfg(feature = "learn")]
     let mut segmenter = None;
-    let (mut labels, foreground) = match &options.segmentation {
+    let (labels, foreground) = match &options.segmentation {
         Segmentation::Network(dir) => {
             #[cfg(feature = "learn")]
             {
@@ -271,93 +279,129 @@ pub fn detect(
     let all: Vec<&crate::pose::PoseModel> = models.iter().collect();
     let t = Instant::now();
     progress(Stage::Pose, 0.0);
-    let fit_options = FitOptions { seed: options.seed, noise: None, min_points: options.min_points, model: model_params, references: None };
-    let screen = (options.types.is_none() && options.screen_types && all.len() > 2).then(|| screen::screen_types(&segments, &all, &fit_options, &|t| catalog.get(t).map(|b| (b.family.clone(), b.diameter))));
+    let screen_options = FitOptions { seed: options.seed, noise: None, min_points: options.min_points, model: model_params, references: None };
+    let screen = (options.types.is_none() && options.screen_types && all.len() > 2).then(|| screen::screen_types(&segments, &all, &screen_options, &|t| catalog.get(t).map(|b| (b.family.clone(), b.diameter))));
     let candidates: Vec<&crate::pose::PoseModel> = match &screen {
         Some(s) if !s.kept.is_empty() => all.iter().copied().filter(|m| s.kept.contains(&m.type_name)).collect(),
         _ => all.clone(),
     };
-    let (fits, _) = fit_all(&segments, &candidates, &fit_options, false);
-    progress(Stage::Pose, 1.0);
-    let pose_time = t.elapsed() + normals_time;
-
-    let mut skipped = Vec::new();
-    let mut fitted: Vec<refine::Fitted> = Vec::new();
+    let mut pose_time = t.elapsed() + normals_time;
+    let mut refine_time = Duration::ZERO;
     let model_index = |f: &crate::pose::SegmentFit| candidates.iter().position(|m| m.type_name == f.winner().type_name);
-    for (seg, fit) in segments.iter().zip(fits) {
-        match fit {
-            Ok(f) => {
-                if let Err(why) = plausible(&f, &seg.points, catalog) {
-                    skipped.push(format!("segment {} ({} points): {why}", seg.id, seg.points.len()));
-                    continue;
-                }
-                if let Some(model) = model_index(&f) {
-                    fitted.push(refine::Fitted { id: seg.id, model, fit: f });
-                }
-            }
-            Err(e) => skipped.push(format!("segment {} ({} points): {e}", seg.id, seg.points.len())),
-        }
-    }
-    if cancel.load(Ordering::Relaxed) {
-        bail!("cancelled");
-    }
-
-    let t = Instant::now();
     let beams = survey_beams(scene);
     let survey = refine::Survey::new(&points, &sensor).map(|s| s.with_beams(&beams));
     let ball_alternatives = if beams.is_empty() { BALL_ALTERNATIVES } else { BALL_ALTERNATIVES_WITH_BEAMS };
-    let fitted = match (&options.refine, &survey) {
-        (Some(params), Some(survey)) => {
-            progress(Stage::Refine, 0.0);
-            let refit = |idx: &[u32], id: i32| -> Vec<refine::Fitted> {
-                // UAV parameters even for MBES balls: the MBES noise level (a wider trimming and
-                // inlier distance) lost blocks on the held-out scenes (armour 100: recall
-                // 87.5 → 85.1 % at IoU 0.5).
-                let mut fp = crate::pose::FitParams::for_sensor(Sensor::Uav);
-                fp.min_points = options.min_points;
-                fp.model = model_params;
-                let seed = options.seed ^ (id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-                let (pts, normals) = normals_of(idx);
-                let Ok(mut alternatives) = crate::pose::fit_segment_alternatives(&pts, Some(&normals), &candidates, &fp, seed, ball_alternatives) else { return Vec::new() };
-                // The fit's own choice (the type that scores best, its best pose) first.
-                if let Some(own) = alternatives.first().and_then(|a| crate::pose::classify::best_type(&a.fits))
-                    && let Some(k) = alternatives.iter().position(|a| a.best == own)
-                {
-                    let first = alternatives.remove(k);
-                    alternatives.insert(0, first);
+    // Several runs only make sense where refinement can judge their blocks together.
+    let runs = if options.refine.is_some() && survey.is_some() { options.runs.max(1) } else { 1 };
+    let refine_params = options.refine.map(|p| p.for_runs(runs));
+    let mut skipped = Vec::new();
+    let mut results: Vec<(Vec<refine::Fitted>, Vec<i32>)> = Vec::with_capacity(runs);
+    for run in 0..runs {
+        let seed = run_seed(options.seed, run);
+        let share = |f: f32| (run as f32 + f) / runs as f32;
+        let t = Instant::now();
+        progress(Stage::Pose, share(0.0));
+        let fit_options = FitOptions { seed, ..screen_options };
+        let (fits, _) = fit_all(&segments, &candidates, &fit_options, false);
+        progress(Stage::Pose, share(1.0));
+        pose_time += t.elapsed();
+
+        let mut fitted: Vec<refine::Fitted> = Vec::new();
+        for (seg, fit) in segments.iter().zip(fits) {
+            // The first run's reasons stand for all.
+            let mut skip = |why: String| {
+                if run == 0 {
+                    skipped.push(format!("segment {} ({} points): {why}", seg.id, seg.points.len()));
                 }
-                alternatives
-                    .into_iter()
-                    .filter(|f| plausible(f, &pts, catalog).is_ok())
-                    .filter_map(|f| Some(refine::Fitted { id, model: model_index(&f)?, fit: f }))
-                    .collect()
             };
-            // Leftovers are looked for among the block points: the network's block/ground
-            // call, else every segmented point.
-            // Without the network there is no ground call to drop blocks by: region growing
-            // leaves many block points unsegmented.
-            let params = &match foreground {
+            match fit {
+                Ok(f) => {
+                    if let Err(why) = plausible(&f, &seg.points, catalog) {
+                        skip(why);
+                        continue;
+                    }
+                    if let Some(model) = model_index(&f) {
+                        fitted.push(refine::Fitted { id: seg.id, model, fit: f });
+                    }
+                }
+                Err(e) => skip(e.to_string()),
+            }
+        }
+        if cancel.load(Ordering::Relaxed) {
+            bail!("cancelled");
+        }
+
+        let t = Instant::now();
+        let result = match (&refine_params, &survey) {
+            (Some(params), Some(survey)) => {
+                progress(Stage::Refine, share(0.0));
+                let refit = |idx: &[u32], id: i32| -> Vec<refine::Fitted> {
+                    // UAV parameters even for MBES balls: the MBES noise level (a wider trimming and
+                    // inlier distance) lost blocks on the held-out scenes (armour 100: recall
+                    // 87.5 → 85.1 % at IoU 0.5).
+                    let mut fp = crate::pose::FitParams::for_sensor(Sensor::Uav);
+                    fp.min_points = options.min_points;
+                    fp.model = model_params;
+                    let seed = seed ^ (id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+                    let (pts, normals) = normals_of(idx);
+                    let Ok(mut alternatives) = crate::pose::fit_segment_alternatives(&pts, Some(&normals), &candidates, &fp, seed, ball_alternatives) else { return Vec::new() };
+                    // The fit's own choice (the type that scores best, its best pose) first.
+                    if let Some(own) = alternatives.first().and_then(|a| crate::pose::classify::best_type(&a.fits))
+                        && let Some(k) = alternatives.iter().position(|a| a.best == own)
+                    {
+                        let first = alternatives.remove(k);
+                        alternatives.insert(0, first);
+                    }
+                    alternatives
+                        .into_iter()
+                        .filter(|f| plausible(f, &pts, catalog).is_ok())
+                        .filter_map(|f| Some(refine::Fitted { id, model: model_index(&f)?, fit: f }))
+                        .collect()
+                };
+                // Leftovers are looked for among the block points: the network's block/ground
+                // call, else every segmented point.
+                // Without the network there is no ground call to drop blocks by: region growing
+                // leaves many block points unsegmented.
+                let params = &match foreground {
+                    Some(_) => *params,
+                    None => refine::RefineParams { min_foreground_share: 0.0, ..*params },
+                };
+                let foreground = foreground.clone().unwrap_or_else(|| labels.iter().map(|&l| l >= 0).collect());
+                // The network once more on the points the first blocks leave unexplained.
+                #[cfg(feature = "learn")]
+                let (all_points, all_sensors) = (&points, &sensor);
+                #[cfg(feature = "learn")]
+                let resegment = segmenter.as_ref().map(|s| move |mask: &[bool]| instances_of_subset(s, all_points, all_sensors, mask, seed ^ RESEGMENT_SEED, cancel));
+                #[cfg(feature = "learn")]
+                let resegment = resegment.as_ref().map(|f| f as &refine::Resegment);
+                #[cfg(not(feature = "learn"))]
+                let resegment = None;
+                let result = refine::refine_resegmenting(survey, &candidates, fitted, &labels, &foreground, params, &refit, resegment);
+                progress(Stage::Refine, share(1.0));
+                result
+            }
+            _ => (fitted, labels.clone()),
+        };
+        refine_time += t.elapsed();
+        results.push(result);
+        if cancel.load(Ordering::Relaxed) {
+            bail!("cancelled");
+        }
+    }
+    let t = Instant::now();
+    let (fitted, labels) = match (&refine_params, &survey) {
+        (Some(params), Some(survey)) if results.len() > 1 => {
+            let params = match foreground {
                 Some(_) => *params,
                 None => refine::RefineParams { min_foreground_share: 0.0, ..*params },
             };
-            let foreground = foreground.unwrap_or_else(|| labels.iter().map(|&l| l >= 0).collect());
-            // The network once more on the points the first blocks leave unexplained.
-            #[cfg(feature = "learn")]
-            let (all_points, all_sensors) = (&points, &sensor);
-            #[cfg(feature = "learn")]
-            let resegment = segmenter.as_ref().map(|s| move |mask: &[bool]| instances_of_subset(s, all_points, all_sensors, mask, options.seed ^ RESEGMENT_SEED, cancel));
-            #[cfg(feature = "learn")]
-            let resegment = resegment.as_ref().map(|f| f as &refine::Resegment);
-            #[cfg(not(feature = "learn"))]
-            let resegment = None;
-            let (blocks, refined) = refine::refine_resegmenting(survey, &candidates, fitted, &labels, &foreground, params, &refit, resegment);
-            labels = refined;
-            progress(Stage::Refine, 1.0);
-            blocks
+            let foreground = foreground.clone().unwrap_or_else(|| labels.iter().map(|&l| l >= 0).collect());
+            refine::merge_runs(survey, &candidates, results, &foreground, &params, &refine::MergeRule::majority(runs))
         }
-        _ => fitted,
+        _ => results.pop().unwrap_or_default(),
     };
-    let refine_time = t.elapsed();
+    refine_time += t.elapsed();
+    let mut labels = labels;
 
     let mut plan = Plan::new(scene.origin, catalog_ref);
     let mut counts: std::collections::HashMap<i32, u64> = std::collections::HashMap::new();
@@ -373,7 +417,7 @@ pub fn detect(
         use rayon::prelude::*;
         fitted
             .par_iter()
-            .map(|f| match (&options.refine, &survey) {
+            .map(|f| match (&refine_params, &survey) {
                 (Some(p), Some(s)) => {
                     let w = f.fit.winner();
                     snap::figures(s, candidates[f.model], w.rotation, w.position, p)
