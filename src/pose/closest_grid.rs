@@ -46,7 +46,34 @@ enum Cell {
     /// No surface within `clear` (at least the band) of any point of the cell.
     Far { inside: bool, clear: f32 },
     /// Candidate triangles with their distance from the cell's centre, nearest first.
-    Near(Box<[(u32, f32)]>),
+    Near {
+        /// The candidates.
+        list: Box<[(u32, f32)]>,
+        /// Where the surface stays clear of the whole cell (its centre is farther from the
+        /// surface than half its diagonal): whether the cell is inside the solid.
+        inside: Option<bool>,
+    },
+}
+
+/// What [`ClosestGrid::nearest_within`] knows of the surface near a point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Within {
+    /// The closest surface point, within the asked distance, and its triangle (exact).
+    Surface {
+        /// Closest point on the surface.
+        point: Vec3,
+        /// Index of its triangle.
+        triangle: u32,
+    },
+    /// No surface within the asked distance; the point is inside the solid or not (judged
+    /// as [`Nearest::Far`] judges it).
+    Clear {
+        /// Inside the solid.
+        inside: bool,
+    },
+    /// Neither: the asked distance exceeds the band, or the point's cell meets the surface
+    /// and no triangle is within the distance; ask [`ClosestGrid::nearest`].
+    Unknown,
 }
 
 /// The grid over one mesh; see the module docs.
@@ -118,24 +145,63 @@ impl ClosestGrid {
         let Some(slot) = self.cells.get(idx) else { return Nearest::Far { inside: false, clear: self.band } };
         match slot.get_or_init(|| self.fill(i, j, k)) {
             Cell::Far { inside, clear } => Nearest::Far { inside: *inside, clear: *clear },
-            Cell::Near(list) => {
-                // A candidate at distance `dc` from the centre is at least `dc - r` from `p`.
-                let r = p.distance(self.centre(i, j, k));
-                let mut best = (f32::INFINITY, Vec3::ZERO, 0u32);
-                for &(t, dc) in list.iter() {
-                    if dc - r >= best.0 {
-                        break;
-                    }
-                    let [a, b, c] = self.triangles[t as usize];
-                    let q = closest_on_triangle(p, a, b, c);
-                    let d = q.distance(p);
-                    if d < best.0 {
-                        best = (d, q, t);
-                    }
-                }
-                if best.0.is_finite() { Nearest::Surface { point: best.1, triangle: best.2 } } else { Nearest::Far { inside: false, clear: self.band } }
+            Cell::Near { list, .. } => match self.closest_candidate(p, self.centre(i, j, k), list, f32::INFINITY) {
+                Some((point, triangle)) => Nearest::Surface { point, triangle },
+                None => Nearest::Far { inside: false, clear: self.band },
+            },
+        }
+    }
+
+    /// The closest surface point to `p` if it is within `max_dist` (at most the band);
+    /// else which side of the surface `p` lies on, where the grid knows it without a full
+    /// search. Where the surface is within `max_dist` the answer is
+    /// [`Self::nearest`]'s; the search stops at candidates farther than `max_dist`, which
+    /// is what makes it cheaper for points off the surface.
+    #[inline]
+    pub fn nearest_within(&self, p: Vec3, max_dist: f32) -> Within {
+        if !(max_dist <= self.band) {
+            return Within::Unknown;
+        }
+        let g = (p - self.origin) / self.cell;
+        let inside_grid = (0..3).all(|a| g[a] >= 0.0 && g[a] < self.dims[a] as f32);
+        if !inside_grid {
+            return Within::Clear { inside: false };
+        }
+        let (i, j, k) = (g.x as usize, g.y as usize, g.z as usize);
+        let idx = (k * self.dims[1] + j) * self.dims[0] + i;
+        let Some(slot) = self.cells.get(idx) else { return Within::Clear { inside: false } };
+        match slot.get_or_init(|| self.fill(i, j, k)) {
+            Cell::Far { inside, .. } => Within::Clear { inside: *inside },
+            Cell::Near { list, inside } => match self.closest_candidate(p, self.centre(i, j, k), list, max_dist) {
+                Some((point, triangle)) => Within::Surface { point, triangle },
+                None => inside.map_or(Within::Unknown, |inside| Within::Clear { inside }),
+            },
+        }
+    }
+
+    /// The closest of a cell's candidates to `p` (`centre` the cell's), if one is within
+    /// `max_dist`.
+    #[inline]
+    fn closest_candidate(&self, p: Vec3, centre: Vec3, list: &[(u32, f32)], max_dist: f32) -> Option<(Vec3, u32)> {
+        // A candidate at distance `dc` from the centre is at least `dc - r` from `p`.
+        let r = p.distance(centre);
+        let mut best_d = max_dist;
+        let mut best_d2 = if max_dist.is_finite() { max_dist * max_dist } else { f32::INFINITY };
+        let mut best = None;
+        for &(t, dc) in list {
+            if dc - r > best_d || (best.is_some() && dc - r >= best_d) {
+                break;
+            }
+            let [a, b, c] = self.triangles[t as usize];
+            let q = closest_on_triangle(p, a, b, c);
+            let d2 = q.distance_squared(p);
+            if d2 < best_d2 || (best.is_none() && d2 <= best_d2) {
+                best_d2 = d2;
+                best_d = d2.sqrt();
+                best = Some((q, t));
             }
         }
+        best
     }
 
     fn centre(&self, i: usize, j: usize, k: usize) -> Vec3 {
@@ -166,7 +232,8 @@ impl ClosestGrid {
             })
             .collect();
         list.sort_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)));
-        Cell::Near(list.into_boxed_slice())
+        let inside = (d > half_diagonal).then(|| (centre - proj.point).dot(self.normal(proj.subshape)) < 0.0);
+        Cell::Near { list: list.into_boxed_slice(), inside }
     }
 }
 
@@ -263,6 +330,35 @@ mod tests {
             }
         }
         assert!(near > 1000, "{near}");
+    }
+
+    #[test]
+    fn bounded_answers_agree_with_a_full_scan() {
+        let (v, t, n) = cube();
+        let grid = ClosestGrid::new(&v, &t, &n, 0.3, 0.07).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let (mut clear, mut unknown) = (0, 0);
+        for _ in 0..5000 {
+            let p = Vec3::new(rng.random_range(-0.6..1.6), rng.random_range(-0.6..1.6), rng.random_range(-0.6..1.6));
+            let max = rng.random_range(0.01..0.3);
+            let exact = brute(p, &v, &t);
+            let really_inside = p.cmpge(Vec3::ZERO).all() && p.cmple(Vec3::ONE).all();
+            match grid.nearest_within(p, max) {
+                Within::Surface { point, .. } => assert!(exact <= max + 1e-6 && (point.distance(p) - exact).abs() < 1e-5, "{p}: {} vs {exact}", point.distance(p)),
+                Within::Clear { inside } => {
+                    clear += 1;
+                    assert!(exact > max - 1e-6, "{p}: clear of {max} but {exact} from the surface");
+                    assert_eq!(inside, really_inside, "{p}");
+                }
+                Within::Unknown => {
+                    unknown += 1;
+                    assert!(exact > max - 1e-6, "{p}: unknown but {exact} within {max}");
+                }
+            }
+        }
+        // Most points off the surface are answered without a full search.
+        assert!(clear > 5 * unknown && clear > 1000, "{clear} clear, {unknown} unknown");
+        assert_eq!(grid.nearest_within(Vec3::splat(0.5), 0.31), Within::Unknown, "beyond the band");
     }
 
     #[test]

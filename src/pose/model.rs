@@ -6,7 +6,7 @@
 //! once per (mesh hash, parameters) and cached on disk ([`PoseModel::load_or_build`]).
 
 use super::ppf::{Quantizer, feature, planar_angle, to_x_frame};
-use super::closest_grid::{ClosestGrid, Nearest};
+use super::closest_grid::{ClosestGrid, Nearest, Within};
 use super::subsample::subsample;
 use super::{ModelParams, PoseError};
 use crate::catalog::BlockType;
@@ -101,6 +101,11 @@ impl MeshSurface {
     /// than `max_dist`.
     #[inline]
     pub fn closest(&self, p: Vec3, max_dist: f32) -> Option<(Vec3, Vec3)> {
+        match self.grid.nearest_within(p, max_dist) {
+            Within::Surface { point, triangle } => return Some((point, self.normal(triangle))),
+            Within::Clear { .. } => return None,
+            Within::Unknown => {}
+        }
         match self.grid.nearest(p) {
             Nearest::Surface { point, triangle } => {
                 (point.distance_squared(p) <= max_dist * max_dist).then(|| (point, self.normal(triangle)))
@@ -133,6 +138,11 @@ impl MeshSurface {
                 Side::Outside
             }
         };
+        match self.grid.nearest_within(p, max_dist) {
+            Within::Surface { point, .. } => return Side::Within(point.distance(p)),
+            Within::Clear { inside } => return if inside { Side::Inside } else { Side::Outside },
+            Within::Unknown => {}
+        }
         match self.grid.nearest(p) {
             Nearest::Surface { point, triangle } => near(point, self.normal(triangle)),
             Nearest::Far { inside, .. } if max_dist < self.grid.band() => if inside { Side::Inside } else { Side::Outside },
