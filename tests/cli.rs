@@ -133,6 +133,15 @@ fn detect_takes_segments_from_a_field_of_the_inputs() {
     assert!(!out.status.success());
 }
 
+/// Every point of a labels cloud written by `detect --labels` is −1 or a block of the plan.
+fn assert_labels_name_blocks(labels: &blockscan::cloud::Cloud, plan: &blockscan::plan::Plan) {
+    let inst = labels.field("instance").expect("instance field");
+    for i in 0..labels.len() {
+        let id = inst.values.get_f64(i).unwrap_or(-2.0) as i64;
+        assert!(id == -1 || plan.block(id as u32).is_some(), "label {id} has no block");
+    }
+}
+
 /// `--runs 2`: pose and refinement twice with different seeds, the blocks merged; as many
 /// blocks as one run finds, every label naming a plan block, the same plan every time.
 #[test]
@@ -152,11 +161,7 @@ fn detect_merges_seeded_runs() {
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         let plan = blockscan::plan::read_plan(&plan_path).expect("plan");
         let (labels, _) = blockscan::cloud::read_cloud(&labels_path, None).expect("labels");
-        let inst = labels.field("instance").expect("instance field");
-        for i in 0..labels.len() {
-            let id = inst.values.get_f64(i).unwrap_or(-2.0) as i64;
-            assert!(id == -1 || plan.block(id as u32).is_some(), "label {id} has no block");
-        }
+        assert_labels_name_blocks(&labels, &plan);
         plan
     };
     let plan = run("a.json");
@@ -194,11 +199,7 @@ fn detect_runs_the_whole_job_on_the_sample() {
     let (uav, _) = blockscan::cloud::read_cloud(&root().join("assets/samples/sample_uav.ply"), None).expect("uav");
     let (mbes, _) = blockscan::cloud::read_cloud(&root().join("assets/samples/sample_mbes.xyz"), None).expect("mbes");
     assert_eq!(labels.len(), uav.len() + mbes.len());
-    let inst = labels.field("instance").expect("instance field");
-    for i in 0..labels.len() {
-        let id = inst.values.get_f64(i).unwrap_or(-2.0) as i64;
-        assert!(id == -1 || plan.block(id as u32).is_some(), "label {id} has no block");
-    }
+    assert_labels_name_blocks(&labels, &plan);
     // A model folder that does not exist is an error naming it.
     let out = blockscan()
         .current_dir(root())

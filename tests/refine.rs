@@ -37,6 +37,19 @@ fn refit_on<'a>(points: &'a [Vec3], models: &'a [&'a PoseModel], params: &'a Fit
     }
 }
 
+/// Refinement of a survey whose segmentation merged every point into one segment (all
+/// foreground), from one fit of the points of truth block 0 (UAV, default parameters).
+fn refined_from_first_block(model: &PoseModel, points: &[Vec3], truth: &[i32]) -> (Vec<Fitted>, Vec<i32>) {
+    let models = [model];
+    let sensor = vec![0; points.len()];
+    let survey = Survey::new(points, &sensor).unwrap();
+    let first: Vec<Vec3> = points.iter().zip(truth).filter(|(_, t)| **t == 0).map(|(p, _)| *p).collect();
+    let params = FitParams::default();
+    let fit = fit_segment(&first, None, &models, &params, 1).unwrap();
+    let refit = refit_on(points, &models, &params);
+    refine(&survey, &models, vec![Fitted { id: 1, model: 0, fit }], &vec![0; points.len()], &vec![true; points.len()], &RefineParams::default(), &refit)
+}
+
 /// Four TP4 in a row, their bounding spheres touching (one region holds them all), seen
 /// by the UAV: the model, the points with their truth block, the blocks' positions and
 /// the spacing of the row.
@@ -55,18 +68,7 @@ fn four_in_a_row() -> (PoseModel, Vec<Vec3>, Vec<i32>, Vec<DVec3>, f64) {
 #[test]
 fn refinement_recovers_blocks_of_a_merged_segment() {
     let (model, points, truth, positions, _) = four_in_a_row();
-    let models = [&model];
-    let sensor = vec![0; points.len()];
-    let survey = Survey::new(&points, &sensor).unwrap();
-    // The segmentation merged everything; only block 0 was fitted (from its own points).
-    let segments = vec![0; points.len()];
-    let foreground = vec![true; points.len()];
-    let first: Vec<Vec3> = points.iter().zip(&truth).filter(|(_, t)| **t == 0).map(|(p, _)| *p).collect();
-    let params = FitParams::default();
-    let fit = fit_segment(&first, None, &models, &params, 1).unwrap();
-    let blocks = vec![Fitted { id: 1, model: 0, fit }];
-    let refit = refit_on(&points, &models, &params);
-    let (found, labels) = refine(&survey, &models, blocks, &segments, &foreground, &RefineParams::default(), &refit);
+    let (found, labels) = refined_from_first_block(&model, &points, &truth);
     assert_eq!(found.len(), 4, "blocks found: {:?}", found.iter().map(|f| f.fit.winner().position).collect::<Vec<_>>());
     for p in &positions {
         let nearest = found.iter().map(|f| f.fit.winner().position.distance(*p)).fold(f64::INFINITY, f64::min);
@@ -91,7 +93,12 @@ fn refinement_recovers_blocks_of_a_merged_segment() {
     let w = sunk.fit.best;
     sunk.fit.fits[w].position.z -= 0.6;
     sunk.id = 99;
-    let (again, _) = refine(&survey, &models, vec![sunk], &segments, &vec![false; points.len()], &RefineParams::default(), &refit);
+    let models = [&model];
+    let sensor = vec![0; points.len()];
+    let survey = Survey::new(&points, &sensor).unwrap();
+    let params = FitParams::default();
+    let refit = refit_on(&points, &models, &params);
+    let (again, _) = refine(&survey, &models, vec![sunk], &vec![0; points.len()], &vec![false; points.len()], &RefineParams::default(), &refit);
     assert!(again.is_empty(), "the sunk block was kept");
 }
 
@@ -442,14 +449,9 @@ fn merged_runs_keep_what_the_runs_agree_on() {
     let models = [&model];
     let sensor = vec![0; points.len()];
     let survey = Survey::new(&points, &sensor).unwrap();
-    let segments = vec![0; points.len()];
     let foreground = vec![true; points.len()];
-    let first: Vec<Vec3> = points.iter().zip(&truth).filter(|(_, t)| **t == 0).map(|(p, _)| *p).collect();
-    let params = FitParams::default();
-    let fit = fit_segment(&first, None, &models, &params, 1).unwrap();
-    let refit = refit_on(&points, &models, &params);
     let p = RefineParams::default();
-    let (a, a_labels) = refine(&survey, &models, vec![Fitted { id: 1, model: 0, fit }], &segments, &foreground, &p, &refit);
+    let (a, a_labels) = refined_from_first_block(&model, &points, &truth);
     assert_eq!(a.len(), 4);
     // The second run: the same blocks 5 mm off, but the last one is missing.
     let nearest = |f: &Fitted, q: DVec3| f.fit.winner().position.distance(q);
