@@ -65,14 +65,14 @@ pub enum Within {
         /// Index of its triangle.
         triangle: u32,
     },
-    /// No surface within the asked distance; the point is inside the solid or not (judged
-    /// as [`Nearest::Far`] judges it).
+    /// No surface within the asked distance.
     Clear {
-        /// Inside the solid.
-        inside: bool,
+        /// Whether the point is inside the solid (judged as [`Nearest::Far`] judges it),
+        /// where the grid knows without a full search: not where the point's cell meets
+        /// the surface.
+        inside: Option<bool>,
     },
-    /// Neither: the asked distance exceeds the band, or the point's cell meets the surface
-    /// and no triangle is within the distance; ask [`ClosestGrid::nearest`].
+    /// The asked distance exceeds the band: ask [`ClosestGrid::nearest`].
     Unknown,
 }
 
@@ -153,8 +153,8 @@ impl ClosestGrid {
     }
 
     /// The closest surface point to `p` if it is within `max_dist` (at most the band);
-    /// else which side of the surface `p` lies on, where the grid knows it without a full
-    /// search. Where the surface is within `max_dist` the answer is
+    /// else that there is none, and which side of the surface `p` lies on where the grid
+    /// knows it without a full search. Where the surface is within `max_dist` the answer is
     /// [`Self::nearest`]'s; the search stops at candidates farther than `max_dist`, which
     /// is what makes it cheaper for points off the surface.
     #[inline]
@@ -165,16 +165,16 @@ impl ClosestGrid {
         let g = (p - self.origin) / self.cell;
         let inside_grid = (0..3).all(|a| g[a] >= 0.0 && g[a] < self.dims[a] as f32);
         if !inside_grid {
-            return Within::Clear { inside: false };
+            return Within::Clear { inside: Some(false) };
         }
         let (i, j, k) = (g.x as usize, g.y as usize, g.z as usize);
         let idx = (k * self.dims[1] + j) * self.dims[0] + i;
-        let Some(slot) = self.cells.get(idx) else { return Within::Clear { inside: false } };
+        let Some(slot) = self.cells.get(idx) else { return Within::Clear { inside: Some(false) } };
         match slot.get_or_init(|| self.fill(i, j, k)) {
-            Cell::Far { inside, .. } => Within::Clear { inside: *inside },
+            Cell::Far { inside, .. } => Within::Clear { inside: Some(*inside) },
             Cell::Near { list, inside } => match self.closest_candidate(p, self.centre(i, j, k), list, max_dist) {
                 Some((point, triangle)) => Within::Surface { point, triangle },
-                None => inside.map_or(Within::Unknown, |inside| Within::Clear { inside }),
+                None => Within::Clear { inside: *inside },
             },
         }
     }
@@ -337,7 +337,7 @@ mod tests {
         let (v, t, n) = cube();
         let grid = ClosestGrid::new(&v, &t, &n, 0.3, 0.07).unwrap();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-        let (mut clear, mut unknown) = (0, 0);
+        let (mut sided, mut unsided) = (0, 0);
         for _ in 0..5000 {
             let p = Vec3::new(rng.random_range(-0.6..1.6), rng.random_range(-0.6..1.6), rng.random_range(-0.6..1.6));
             let max = rng.random_range(0.01..0.3);
@@ -346,18 +346,20 @@ mod tests {
             match grid.nearest_within(p, max) {
                 Within::Surface { point, .. } => assert!(exact <= max + 1e-6 && (point.distance(p) - exact).abs() < 1e-5, "{p}: {} vs {exact}", point.distance(p)),
                 Within::Clear { inside } => {
-                    clear += 1;
                     assert!(exact > max - 1e-6, "{p}: clear of {max} but {exact} from the surface");
-                    assert_eq!(inside, really_inside, "{p}");
+                    match inside {
+                        Some(inside) => {
+                            sided += 1;
+                            assert_eq!(inside, really_inside, "{p}");
+                        }
+                        None => unsided += 1,
+                    }
                 }
-                Within::Unknown => {
-                    unknown += 1;
-                    assert!(exact > max - 1e-6, "{p}: unknown but {exact} within {max}");
-                }
+                Within::Unknown => panic!("{p}: {max} is within the band"),
             }
         }
-        // Most points off the surface are answered without a full search.
-        assert!(clear > 5 * unknown && clear > 1000, "{clear} clear, {unknown} unknown");
+        // Most points off the surface are told their side without a full search.
+        assert!(sided > 5 * unsided && sided > 1000, "{sided} with their side, {unsided} without");
         assert_eq!(grid.nearest_within(Vec3::splat(0.5), 0.31), Within::Unknown, "beyond the band");
     }
 

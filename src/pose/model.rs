@@ -140,8 +140,8 @@ impl MeshSurface {
         };
         match self.grid.nearest_within(p, max_dist) {
             Within::Surface { point, .. } => return Side::Within(point.distance(p)),
-            Within::Clear { inside } => return if inside { Side::Inside } else { Side::Outside },
-            Within::Unknown => {}
+            Within::Clear { inside: Some(inside) } => return if inside { Side::Inside } else { Side::Outside },
+            Within::Clear { inside: None } | Within::Unknown => {}
         }
         match self.grid.nearest(p) {
             Nearest::Surface { point, triangle } => near(point, self.normal(triangle)),
