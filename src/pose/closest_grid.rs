@@ -12,6 +12,12 @@
 //! the surface keeps no list, only on which side of the surface it lies: every point of it
 //! is farther than `band`.
 //!
+//! Most queries only ask whether the surface is within a tolerance, and if not, on which
+//! side the point lies ([`ClosestGrid::nearest_within`]): the candidate scan then stops at
+//! candidates farther than the tolerance, and a cell the surface does not reach (its centre
+//! farther from it than half the diagonal) knows its side, so points off the surface are
+//! answered without a full search.
+//!
 //! Cells are filled by the mesh's BVH (parry), lazily and thread-safely, so only the part
 //! of the grid that queries reach is ever built; the result of a query does not depend on
 //! the order cells were filled in. A cell's candidates are sorted by their distance from its
