@@ -175,14 +175,21 @@ pub fn run(args: DetectBench) -> Result<()> {
         clustering: None,
         runs: args.runs,
     };
+    let clocks = super::cpu_clock::CpuReading::now();
     let t = Instant::now();
     let d = detect(&scene, &catalog, &args.catalog.display().to_string(), &options, &|_, _| {}, &cancel)?;
     let total = t.elapsed().as_secs_f64();
+    let cpu = clocks.zip(super::cpu_clock::CpuReading::now()).map(|(a, b)| b.since(&a));
     let n = points.len();
     println!("| {name} | {n} | segmentation | {:.2} |", d.times.segment.as_secs_f64());
     println!("| {name} | {n} | PPF models | {:.2} |", d.times.models.as_secs_f64());
     println!("| {name} | {n} | pose + type ({} segments) | {:.2} |", d.segments, d.times.pose.as_secs_f64());
     println!("| {name} | {n} | refinement ({} blocks) | {:.2} |", d.plan.blocks.len(), d.times.refine.as_secs_f64());
     println!("| {name} | {n} | **detect, total** | **{total:.2}** |");
+    if let Some(u) = cpu {
+        println!("| {name} | {n} | CPU time of all threads | {:.2} |", u.process_s);
+        // Wall times of two runs compare only where both had the machine to themselves.
+        println!("| {name} | {n} | machine time the host took (steal) / other processes used | {:.1} % / {:.1} % |", 100.0 * u.steal, 100.0 * u.others);
+    }
     Ok(())
 }

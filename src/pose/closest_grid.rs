@@ -165,7 +165,7 @@ impl ClosestGrid {
     /// is what makes it cheaper for points off the surface.
     #[inline]
     pub fn nearest_within(&self, p: Vec3, max_dist: f32) -> Within {
-        if !(max_dist <= self.band) {
+        if max_dist.is_nan() || max_dist > self.band {
             return Within::Unknown;
         }
         let g = (p - self.origin) / self.cell;
