@@ -141,17 +141,10 @@ impl ClosestGrid {
     /// than the band (also for points outside the grid or not finite).
     #[inline]
     pub fn nearest(&self, p: Vec3) -> Nearest {
-        let g = (p - self.origin) / self.cell;
-        let inside_grid = (0..3).all(|a| g[a] >= 0.0 && g[a] < self.dims[a] as f32);
-        if !inside_grid {
-            return Nearest::Far { inside: false, clear: self.band };
-        }
-        let (i, j, k) = (g.x as usize, g.y as usize, g.z as usize);
-        let idx = (k * self.dims[1] + j) * self.dims[0] + i;
-        let Some(slot) = self.cells.get(idx) else { return Nearest::Far { inside: false, clear: self.band } };
-        match slot.get_or_init(|| self.fill(i, j, k)) {
+        let Some((cell, centre)) = self.cell_at(p) else { return Nearest::Far { inside: false, clear: self.band } };
+        match cell {
             Cell::Far { inside, clear } => Nearest::Far { inside: *inside, clear: *clear },
-            Cell::Near { list, .. } => match self.closest_candidate(p, self.centre(i, j, k), list, f32::INFINITY) {
+            Cell::Near { list, .. } => match self.closest_candidate(p, centre, list, f32::INFINITY) {
                 Some((point, triangle)) => Nearest::Surface { point, triangle },
                 None => Nearest::Far { inside: false, clear: self.band },
             },
@@ -168,21 +161,27 @@ impl ClosestGrid {
         if max_dist.is_nan() || max_dist > self.band {
             return Within::Unknown;
         }
-        let g = (p - self.origin) / self.cell;
-        let inside_grid = (0..3).all(|a| g[a] >= 0.0 && g[a] < self.dims[a] as f32);
-        if !inside_grid {
-            return Within::Clear { inside: Some(false) };
-        }
-        let (i, j, k) = (g.x as usize, g.y as usize, g.z as usize);
-        let idx = (k * self.dims[1] + j) * self.dims[0] + i;
-        let Some(slot) = self.cells.get(idx) else { return Within::Clear { inside: Some(false) } };
-        match slot.get_or_init(|| self.fill(i, j, k)) {
+        let Some((cell, centre)) = self.cell_at(p) else { return Within::Clear { inside: Some(false) } };
+        match cell {
             Cell::Far { inside, .. } => Within::Clear { inside: Some(*inside) },
-            Cell::Near { list, inside } => match self.closest_candidate(p, self.centre(i, j, k), list, max_dist) {
+            Cell::Near { list, inside } => match self.closest_candidate(p, centre, list, max_dist) {
                 Some((point, triangle)) => Within::Surface { point, triangle },
                 None => Within::Clear { inside: *inside },
             },
         }
+    }
+
+    /// The (filled) cell holding `p` and its centre; `None` outside the grid (every such
+    /// point is farther than the band from the surface) or for a point that is not finite.
+    #[inline]
+    fn cell_at(&self, p: Vec3) -> Option<(&Cell, Vec3)> {
+        let g = (p - self.origin) / self.cell;
+        if !(0..3).all(|a| g[a] >= 0.0 && g[a] < self.dims[a] as f32) {
+            return None;
+        }
+        let (i, j, k) = (g.x as usize, g.y as usize, g.z as usize);
+        let slot = self.cells.get((k * self.dims[1] + j) * self.dims[0] + i)?;
+        Some((slot.get_or_init(|| self.fill(i, j, k)), self.centre(i, j, k)))
     }
 
     /// The closest of a cell's candidates to `p` (`centre` the cell's), if one is within
