@@ -470,7 +470,7 @@ fn merged_runs_keep_what_the_runs_agree_on() {
     assert!(lone_points >= rule.alone_min_points, "the lone block has {lone_points} points");
 
     // Enough points alone: all four blocks, once each.
-    let (merged, labels) = merge_runs(&survey, &models, vec![(a.clone(), a_labels.clone()), (b.clone(), b_labels.clone())], &foreground, &p, &rule);
+    let (merged, labels) = merge_runs(&survey, &models, vec![(a.clone(), a_labels.clone()), (b.clone(), b_labels.clone())], &foreground, &p, &rule, &Default::default());
     assert_eq!(merged.len(), 4, "{:?}", merged.iter().map(|f| f.fit.winner().position).collect::<Vec<_>>());
     for q in &positions {
         assert!(merged.iter().any(|f| nearest(f, *q) < 0.02), "no block at {q:?}");
@@ -482,7 +482,54 @@ fn merged_runs_keep_what_the_runs_agree_on() {
 
     // A lone block needs more points than it has: it goes, the three both runs found stay.
     let strict = MergeRule { alone_min_points: lone_points + 1, ..rule };
-    let (merged, _) = merge_runs(&survey, &models, vec![(a, a_labels), (b, b_labels)], &foreground, &p, &strict);
+    let (merged, _) = merge_runs(&survey, &models, vec![(a, a_labels), (b, b_labels)], &foreground, &p, &strict, &Default::default());
     assert_eq!(merged.len(), 3);
     assert!(merged.iter().all(|f| nearest(f, positions[3]) > 0.5));
+}
+
+/// A later seeded run that takes over the first run's well-seen blocks: they stay as they
+/// were (not polished or re-fitted again), and the work goes to the rest, where the
+/// block the first run missed is found from the leftovers. Merged, the settled blocks
+/// are there once each.
+#[test]
+fn settled_blocks_are_kept_and_the_rest_is_refined() {
+    use blockscan::pipeline::refine::{MergeRule, merge_runs, refine_around_settled};
+    let (model, points, truth, positions, _) = four_in_a_row();
+    let models = [&model];
+    let sensor = vec![0; points.len()];
+    let survey = Survey::new(&points, &sensor).unwrap();
+    let foreground = vec![true; points.len()];
+    let p = RefineParams::default();
+    let (first, first_labels) = refined_from_first_block(&model, &points, &truth);
+    assert_eq!(first.len(), 4);
+    let nearest = |f: &Fitted, q: DVec3| f.fit.winner().position.distance(q);
+    // Three settled, each 5 mm off (polishing would move them back); the fourth missing.
+    let last = first.iter().position(|f| nearest(f, positions[3]) < 0.05).unwrap();
+    let mut settled: Vec<Fitted> = first.clone();
+    settled.remove(last);
+    for f in &mut settled {
+        let w = f.fit.best;
+        f.fit.fits[w].position.x += 0.005;
+    }
+    let settled_ids: std::collections::HashSet<i32> = settled.iter().map(|f| f.id).collect();
+    let params = FitParams::default();
+    let refit = refit_on(&points, &models, &params);
+    let segments = vec![-1; points.len()];
+    let (found, labels) = refine_around_settled(&survey, &models, settled.clone(), &segments, &foreground, &p, &refit, None, &settled_ids);
+    assert_eq!(found.len(), 4, "{:?}", found.iter().map(|f| f.fit.winner().position).collect::<Vec<_>>());
+    for s in &settled {
+        let kept = found.iter().find(|f| f.id == s.id).expect("a settled block was dropped");
+        assert_eq!(kept.fit.winner().position, s.fit.winner().position);
+    }
+    let new = found.iter().find(|f| !settled_ids.contains(&f.id)).unwrap();
+    assert!(nearest(new, positions[3]) < 0.02, "the missed block found {:.3} m away", nearest(new, positions[3]));
+    assert!(labels.iter().filter(|&&l| l == new.id).count() > 100);
+
+    // Merged with the first run: four blocks, the settled ones not twice.
+    let rule = MergeRule::majority(2);
+    let (merged, _) = merge_runs(&survey, &models, vec![(first, first_labels), (found, labels)], &foreground, &p, &rule, &settled_ids);
+    assert_eq!(merged.len(), 4);
+    for q in &positions {
+        assert!(merged.iter().any(|f| nearest(f, *q) < 0.02), "no block at {q:?}");
+    }
 }

@@ -71,7 +71,8 @@ pub struct DetectArgs {
     pub seed: u64,
     /// Run pose and refinement this many times with different seeds and keep the blocks
     /// most runs agree on (or that one run gives many points): fewer wrong and more found
-    /// blocks on partial (MBES) views, for about this many times the pose and refinement time.
+    /// blocks on partial (MBES) views. The later runs take over the first run's well-seen
+    /// blocks and work on the rest, so each costs about half a run.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=9))]
     pub runs: u16,
 }

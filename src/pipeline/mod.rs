@@ -73,13 +73,33 @@ pub struct DetectOptions {
     /// (`config.json`); for comparisons.
     pub clustering: Option<crate::segment::Clustering>,
     /// Pose and refinement run this many times with different seeds, and the blocks
-    /// most runs agree on are kept ([`refine::merge_runs`]); 1 runs them once.
+    /// most runs agree on are kept ([`refine::merge_runs`]); 1 runs them once. The runs
+    /// after the first take over its blocks of [`SETTLED_POINTS`] or more as they are.
     pub runs: usize,
 }
 
 /// The seed of run `run` of [`DetectOptions::runs`] (run 0 keeps the given seed).
 pub fn run_seed(seed: u64, run: usize) -> u64 {
     seed ^ (run as u64).wrapping_mul(0xD1B5_4A32_D192_ED03)
+}
+
+/// Where [`DetectOptions::runs`] is more than 1, the first run's blocks that keep at least
+/// this many points are settled: the later runs take them over as they are and spend
+/// their pose and refinement work on the rest of the survey (the other segments, the
+/// leftovers, the balls around the less well seen blocks). Three runs of the 36 MBES
+/// development scenes agreed on 87 % of the blocks, those with about 1,000 points on
+/// average; the blocks they disagreed on had about 230.
+pub const SETTLED_POINTS: usize = 400;
+
+/// The blocks of a run's result that keep at least `min_points` points, and their ids.
+fn settled_blocks((blocks, labels): &(Vec<refine::Fitted>, Vec<i32>), min_points: usize) -> (Vec<refine::Fitted>, std::collections::HashSet<i32>) {
+    let mut counts: std::collections::HashMap<i32, usize> = std::collections::HashMap::new();
+    for &l in labels.iter().filter(|&&l| l >= 0) {
+        *counts.entry(l).or_default() += 1;
+    }
+    let kept: Vec<refine::Fitted> = blocks.iter().filter(|f| counts.get(&f.id).copied().unwrap_or(0) >= min_points).cloned().collect();
+    let ids = kept.iter().map(|f| f.id).collect();
+    (kept, ids)
 }
 
 /// The pipeline's stages, for progress reports.
@@ -262,6 +282,7 @@ pub fn detect(
             by_id.entry(l).or_default().push(i as u32);
         }
     }
+    let segment_points: Vec<Vec<u32>> = by_id.values().cloned().collect();
     let segments: Vec<Segment> = by_id
         .into_iter()
         .map(|(id, idx)| {
@@ -296,18 +317,36 @@ pub fn detect(
     let refine_params = options.refine.map(|p| p.for_runs(runs));
     let mut skipped = Vec::new();
     let mut results: Vec<(Vec<refine::Fitted>, Vec<i32>)> = Vec::with_capacity(runs);
+    // The first run's well-seen blocks, which the later runs take over ([`SETTLED_POINTS`]).
+    let mut settled: Vec<refine::Fitted> = Vec::new();
+    let mut settled_ids: std::collections::HashSet<i32> = std::collections::HashSet::new();
     for run in 0..runs {
         let seed = run_seed(options.seed, run);
         let share = |f: f32| (run as f32 + f) / runs as f32;
         let t = Instant::now();
         progress(Stage::Pose, share(0.0));
         let fit_options = FitOptions { seed, ..screen_options };
-        let (fits, _) = fit_all(&segments, &candidates, &fit_options, false);
+        // Later runs fit only the segments the settled blocks do not mostly explain.
+        let unsettled: Vec<Segment>;
+        let to_fit: &[Segment] = if settled_ids.is_empty() {
+            &segments
+        } else {
+            let first_labels = results.first().map(|(_, l)| l.as_slice()).unwrap_or_default();
+            let taken = |i: u32| first_labels.get(i as usize).is_some_and(|l| settled_ids.contains(l));
+            unsettled = segments
+                .iter()
+                .zip(&segment_points)
+                .filter(|(s, idx)| !settled_ids.contains(&s.id) && idx.iter().filter(|&&i| taken(i)).count() * 2 < idx.len())
+                .map(|(s, _)| s.clone())
+                .collect();
+            &unsettled
+        };
+        let (fits, _) = fit_all(to_fit, &candidates, &fit_options, false);
         progress(Stage::Pose, share(1.0));
         pose_time += t.elapsed();
 
-        let mut fitted: Vec<refine::Fitted> = Vec::new();
-        for (seg, fit) in segments.iter().zip(fits) {
+        let mut fitted: Vec<refine::Fitted> = settled.clone();
+        for (seg, fit) in to_fit.iter().zip(fits) {
             // The first run's reasons stand for all.
             let mut skip = |why: String| {
                 if run == 0 {
@@ -376,13 +415,16 @@ pub fn detect(
                 let resegment = resegment.as_ref().map(|f| f as &refine::Resegment);
                 #[cfg(not(feature = "learn"))]
                 let resegment = None;
-                let result = refine::refine_resegmenting(survey, &candidates, fitted, &labels, &foreground, params, &refit, resegment);
+                let result = refine::refine_around_settled(survey, &candidates, fitted, &labels, &foreground, params, &refit, resegment, &settled_ids);
                 progress(Stage::Refine, share(1.0));
                 result
             }
             _ => (fitted, labels.clone()),
         };
         refine_time += t.elapsed();
+        if run == 0 && runs > 1 {
+            (settled, settled_ids) = settled_blocks(&result, SETTLED_POINTS);
+        }
         results.push(result);
         if cancel.load(Ordering::Relaxed) {
             bail!("cancelled");
@@ -396,7 +438,7 @@ pub fn detect(
                 None => refine::RefineParams { min_foreground_share: 0.0, ..*params },
             };
             let foreground = foreground.clone().unwrap_or_else(|| labels.iter().map(|&l| l >= 0).collect());
-            refine::merge_runs(survey, &candidates, results, &foreground, &params, &refine::MergeRule::majority(runs))
+            refine::merge_runs(survey, &candidates, results, &foreground, &params, &refine::MergeRule::majority(runs), &settled_ids)
         }
         _ => results.pop().unwrap_or_default(),
     };

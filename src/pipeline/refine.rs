@@ -1027,16 +1027,35 @@ pub fn refine_resegmenting(
     refit: &(dyn Fn(&[u32], i32) -> Vec<Fitted> + Sync),
     resegment: Option<&Resegment>,
 ) -> (Vec<Fitted>, Vec<i32>) {
+    refine_around_settled(survey, models, blocks, segments, foreground, p, refit, resegment, &std::collections::HashSet::new())
+}
+
+/// [`refine_resegmenting`] where the blocks of `blocks` with ids in `settled` were
+/// refined before (by an earlier run): they are judged and assigned points with the
+/// others, but not polished, re-typed or challenged again (no balls around them, no
+/// bigger-type fit), so the work goes to the rest of the survey.
+#[allow(clippy::too_many_arguments)]
+pub fn refine_around_settled(
+    survey: &Survey,
+    models: &[&PoseModel],
+    blocks: Vec<Fitted>,
+    segments: &[i32],
+    foreground: &[bool],
+    p: &RefineParams,
+    refit: &(dyn Fn(&[u32], i32) -> Vec<Fitted> + Sync),
+    resegment: Option<&Resegment>,
+    settled: &std::collections::HashSet<i32>,
+) -> (Vec<Fitted>, Vec<i32>) {
     let calibrated = calibrate(survey, models, &blocks, p);
     let p = &calibrated;
-    let mut polished = std::collections::HashSet::new();
+    let mut polished = settled.clone();
     let mut judged = std::collections::HashMap::new();
     let mut foreground: Vec<bool> = (0..survey.points.len()).map(|i| foreground.get(i).copied().unwrap_or(false)).collect();
     let (mut blocks, mut labels) = assign(survey, models, blocks, &mut polished, &mut judged, &mut foreground, p);
     let reach = models.iter().map(|m| m.diameter).fold(0.0f32, f32::max) * 0.5;
     let mut next_id = blocks.iter().map(|f| f.id).chain(segments.iter().copied()).max().unwrap_or(0) + 1;
     // Blocks that had their bigger-type fit ([`RefineParams::rehypothesise_bigger`]).
-    let mut checked: std::collections::HashSet<i32> = std::collections::HashSet::new();
+    let mut checked: std::collections::HashSet<i32> = settled.clone();
     for round in 0..p.leftover_rounds {
         // Step 4: the unexplained points of segments, pieces largest first; each piece
         // seeds a ball of unexplained points (fragments of one block in several segments
@@ -1097,7 +1116,7 @@ pub fn refine_resegmenting(
             // Every accepted block also seeds a ball of all points around it: a block
             // fitted from part of its points (a wrong pose on a fragment) meets a
             // hypothesis that explains more and loses in step 2.
-            for f in &blocks {
+            for f in blocks.iter().filter(|f| !settled.contains(&f.id)) {
                 let c = f.position().as_vec3();
                 let r = 0.8 * reach;
                 let found = survey.tree.query(&c.to_array()).within::<SquaredEuclidean<f32>>(r * r).unsorted().execute();
@@ -1176,7 +1195,9 @@ impl MergeRule {
 /// (`runs`: each run's blocks and point labels): blocks that enough runs agree on, or
 /// that carry enough points alone ([`MergeRule`]), are judged together by step 2 (the
 /// best explained first, duplicates out), which also assigns the points. Block ids are
-/// made unique across runs.
+/// made unique across runs. Blocks of later runs with ids in `settled` are the first
+/// run's, taken over unchanged ([`refine_around_settled`]): they vote but are not
+/// candidates again.
 pub fn merge_runs(
     survey: &Survey,
     models: &[&PoseModel],
@@ -1184,6 +1205,7 @@ pub fn merge_runs(
     foreground: &[bool],
     p: &RefineParams,
     rule: &MergeRule,
+    settled: &std::collections::HashSet<i32>,
 ) -> (Vec<Fitted>, Vec<i32>) {
     let positions: Vec<Vec<DVec3>> = runs.iter().map(|(blocks, _)| blocks.iter().map(Fitted::position).collect()).collect();
     let mut candidates = Vec::new();
@@ -1197,6 +1219,9 @@ pub fn merge_runs(
         }
         let top = blocks.iter().map(|f| f.id).max().unwrap_or(0);
         for mut f in blocks {
+            if r > 0 && settled.contains(&f.id) {
+                continue;
+            }
             let at = f.position();
             let votes = positions.iter().enumerate().filter(|&(s, other)| s == r || other.iter().any(|q| q.distance(at) < f64::from(rule.match_m))).count();
             let points = counts.get(&f.id).copied().unwrap_or(0);
