@@ -3,7 +3,7 @@
 //! lies on, and drops a fit sunk into the ground.
 
 use blockscan::catalog::Catalog;
-use blockscan::pipeline::refine::{Fitted, RETYPE_INSIDE_PENALTY, RefineParams, Survey, mutual_penetration, refine, refine_resegmenting};
+use blockscan::pipeline::refine::{Fitted, RETYPE_INSIDE_PENALTY, RefineParams, Survey, mutual_penetration, refine, refine_around_settled};
 use blockscan::pose::simulate::{Placed, SensorSim, random_rotation, simulate};
 use blockscan::pose::model::Side;
 use blockscan::pose::score::Scores;
@@ -424,7 +424,7 @@ fn leftovers_segmented_afresh_are_fitted_in_their_round() {
     for round in [0, 1, 2] {
         calls.lock().unwrap().clear();
         let p = RefineParams { resegment_round: Some(round), ..no_balls };
-        let (found, labels) = refine_resegmenting(&survey, &models, Vec::new(), &segments, &foreground, &p, &refit, Some(&resegment));
+        let (found, labels) = refine_around_settled(&survey, &models, Vec::new(), &segments, &foreground, &p, &refit, Some(&resegment), &Default::default());
         assert_eq!(found.len(), 1, "round {round}");
         assert!(found[0].fit.winner().position.distance(placed[0].position) < 0.05);
         assert!(labels.iter().filter(|&&l| l == found[0].id).count() * 10 > points.len() * 9);
@@ -434,9 +434,22 @@ fn leftovers_segmented_afresh_are_fitted_in_their_round() {
     // Without a round for it, or without a segmenter, nothing finds the block.
     calls.lock().unwrap().clear();
     let p = RefineParams { resegment_round: None, ..no_balls };
-    assert!(refine_resegmenting(&survey, &models, Vec::new(), &segments, &foreground, &p, &refit, Some(&resegment)).0.is_empty());
+    assert!(refine_around_settled(&survey, &models, Vec::new(), &segments, &foreground, &p, &refit, Some(&resegment), &Default::default()).0.is_empty());
     assert!(calls.lock().unwrap().is_empty());
     assert!(refine(&survey, &models, Vec::new(), &segments, &foreground, &no_balls, &refit).0.is_empty());
+}
+
+/// `blocks` but the one within 5 cm of `at`, each moved 5 mm along x, and the id of the
+/// one left out.
+fn moved_without(blocks: &[Fitted], at: DVec3) -> (Vec<Fitted>, i32) {
+    let last = blocks.iter().position(|f| f.fit.winner().position.distance(at) < 0.05).unwrap();
+    let mut moved: Vec<Fitted> = blocks.to_vec();
+    let left_out = moved.remove(last).id;
+    for f in &mut moved {
+        let w = f.fit.best;
+        f.fit.fits[w].position.x += 0.005;
+    }
+    (moved, left_out)
 }
 
 /// Seeded runs merged: blocks both runs found stay once each (ids unique, every point
@@ -455,14 +468,7 @@ fn merged_runs_keep_what_the_runs_agree_on() {
     assert_eq!(a.len(), 4);
     // The second run: the same blocks 5 mm off, but the last one is missing.
     let nearest = |f: &Fitted, q: DVec3| f.fit.winner().position.distance(q);
-    let last = a.iter().position(|f| nearest(f, positions[3]) < 0.05).unwrap();
-    let mut b: Vec<Fitted> = a.clone();
-    for f in &mut b {
-        let w = f.fit.best;
-        f.fit.fits[w].position.x += 0.005;
-    }
-    let lone_id = a[last].id;
-    b.remove(last);
+    let (b, lone_id) = moved_without(&a, positions[3]);
     let b_labels: Vec<i32> = a_labels.iter().map(|&l| if l == lone_id { -1 } else { l }).collect();
     let rule = MergeRule::majority(2);
     assert_eq!(rule.min_votes, 2);
@@ -493,7 +499,7 @@ fn merged_runs_keep_what_the_runs_agree_on() {
 /// are there once each.
 #[test]
 fn settled_blocks_are_kept_and_the_rest_is_refined() {
-    use blockscan::pipeline::refine::{MergeRule, merge_runs, refine_around_settled};
+    use blockscan::pipeline::refine::{MergeRule, merge_runs};
     let (model, points, truth, positions, _) = four_in_a_row();
     let models = [&model];
     let sensor = vec![0; points.len()];
@@ -504,13 +510,7 @@ fn settled_blocks_are_kept_and_the_rest_is_refined() {
     assert_eq!(first.len(), 4);
     let nearest = |f: &Fitted, q: DVec3| f.fit.winner().position.distance(q);
     // Three settled, each 5 mm off (polishing would move them back); the fourth missing.
-    let last = first.iter().position(|f| nearest(f, positions[3]) < 0.05).unwrap();
-    let mut settled: Vec<Fitted> = first.clone();
-    settled.remove(last);
-    for f in &mut settled {
-        let w = f.fit.best;
-        f.fit.fits[w].position.x += 0.005;
-    }
+    let (settled, _) = moved_without(&first, positions[3]);
     let settled_ids: std::collections::HashSet<i32> = settled.iter().map(|f| f.id).collect();
     let params = FitParams::default();
     let refit = refit_on(&points, &models, &params);

@@ -155,7 +155,7 @@ pub struct RefineParams {
     /// footprint blur.
     pub beam_start_tolerances: f32,
     /// The round of step 4 that first segments the unexplained block points afresh, where
-    /// refinement is given a segmenter ([`refine_resegmenting`]): alone, a missed block's
+    /// refinement is given a segmenter ([`refine_around_settled`]): alone, a missed block's
     /// points are no longer merged with its neighbours'. Round 1 — once the first balls
     /// are in — on the four MBES development sets, two seeds: detection 96.6 / 85.2 →
     /// 95.9 / 86.6 %, segmentation recall 87.7 → 89.5 %; rounds 0 or 1 and 2 did worse.
@@ -1006,7 +1006,7 @@ pub fn refine(
     p: &RefineParams,
     refit: &(dyn Fn(&[u32], i32) -> Vec<Fitted> + Sync),
 ) -> (Vec<Fitted>, Vec<i32>) {
-    refine_resegmenting(survey, models, blocks, segments, foreground, p, refit, None)
+    refine_around_settled(survey, models, blocks, segments, foreground, p, refit, None, &std::collections::HashSet::new())
 }
 
 /// Segments a subset of the survey (the points where the mask is set) afresh: instances
@@ -1015,25 +1015,11 @@ pub type Resegment<'a> = dyn Fn(&[bool]) -> Vec<Vec<u32>> + Sync + 'a;
 
 /// [`refine`], where round [`RefineParams::resegment_round`] of step 4 segments the
 /// unexplained block points afresh (`resegment`: the network on them alone, the blocks
-/// accepted so far gone) and fits each instance, before the balls of what is left.
-#[allow(clippy::too_many_arguments)]
-pub fn refine_resegmenting(
-    survey: &Survey,
-    models: &[&PoseModel],
-    blocks: Vec<Fitted>,
-    segments: &[i32],
-    foreground: &[bool],
-    p: &RefineParams,
-    refit: &(dyn Fn(&[u32], i32) -> Vec<Fitted> + Sync),
-    resegment: Option<&Resegment>,
-) -> (Vec<Fitted>, Vec<i32>) {
-    refine_around_settled(survey, models, blocks, segments, foreground, p, refit, resegment, &std::collections::HashSet::new())
-}
-
-/// [`refine_resegmenting`] where the blocks of `blocks` with ids in `settled` were
-/// refined before (by an earlier run): they are judged and assigned points with the
-/// others, but not polished, re-typed or challenged again (no balls around them, no
-/// bigger-type fit), so the work goes to the rest of the survey.
+/// accepted so far gone) and fits each instance, before the balls of what is left; and
+/// where the blocks of `blocks` with ids in `settled` were refined before (by an earlier
+/// run): they are judged and assigned points with the others, but not polished, re-typed
+/// or challenged again (no balls around them, no bigger-type fit), so the work goes to
+/// the rest of the survey.
 #[allow(clippy::too_many_arguments)]
 pub fn refine_around_settled(
     survey: &Survey,
