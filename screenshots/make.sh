@@ -16,5 +16,6 @@ run --script screenshots/scripts/table_selected.json --screenshot screenshots/ta
 run --script screenshots/scripts/fitness.json --screenshot screenshots/fitness.png
 run --script screenshots/scripts/distance.json --screenshot screenshots/distance.png
 run --script screenshots/scripts/block_types.json --screenshot screenshots/block_types.png
+run --script screenshots/scripts/seeded_runs.json --screenshot screenshots/seeded_runs.png
 run --script screenshots/scripts/edit.json
 echo "wrote screenshots/*.png"

@@ -206,7 +206,7 @@ pub fn top_ui(app: &mut App, ui: &mut egui::Ui) {
                 }
                 ui.menu_button("Seeded runs", |ui| {
                     ui.label("pose and refinement runs per detection");
-                    for (runs, label) in [(1, "1 (fastest)"), (2, "2"), (3, "3 (finds more partly seen blocks, about 3 × the time)")] {
+                    for (runs, label) in [(1, "1 (fastest)"), (2, "2"), (3, "3 (finds more partly seen blocks, about 1.8 × the time)")] {
                         if ui.radio(app.session.detection_runs == runs, label).clicked() {
                             app.commands.push(Command::DetectRuns(runs));
                         }

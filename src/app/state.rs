@@ -61,7 +61,7 @@ pub struct Session {
     /// candidates are faster and give fewer wrong types). None left out by default.
     pub excluded_types: std::collections::BTreeSet<String>,
     /// Seeded runs of pose and refinement per detection ([`crate::pipeline::DetectOptions::runs`]):
-    /// 1 is fastest; 3 finds more of the partly seen (MBES) blocks for about 3 × the time.
+    /// 1 is fastest; 3 finds more of the partly seen (MBES) blocks for about 1.8 × the time.
     pub detection_runs: usize,
 }
 
