@@ -35,7 +35,7 @@ fn training_lowers_the_loss_checkpoints_and_resumes() {
     tiny_set(data.path());
     let out = tempfile::tempdir().expect("tmp");
     let config = SegmentConfig { points_per_tile: 256, width: 16, embed_dim: 8, k: 8, ref_height_m: 2.0, ..SegmentConfig::default() };
-    let options = TrainOptions { data: vec![data.path().to_path_buf()], epochs: 3, batch: 2, lr: 3e-3, seed: 1, val_fraction: 0.34, max_tiles: 0, init: None };
+    let options = TrainOptions { data: vec![data.path().to_path_buf()], epochs: 3, batch: 2, lr: 3e-3, seed: 1, val_fraction: 0.34, max_tiles: 0, init: None, offset_balance: false };
     let mut lines = Vec::new();
     let state = train(&config, &options, out.path(), false, &mut |l| lines.push(l.to_string())).expect("train");
     assert_eq!(state.history.len(), 3);
@@ -54,12 +54,13 @@ fn training_lowers_the_loss_checkpoints_and_resumes() {
 
     // Fine-tuning starts from the saved weights and config: its first epoch beats a fresh start's.
     let tuned = tempfile::tempdir().expect("tmp");
-    let fine = TrainOptions { epochs: 1, init: Some(out.path().to_path_buf()), ..options.clone() };
+    let fine = TrainOptions { epochs: 1, init: Some(out.path().to_path_buf()), offset_balance: true, ..options.clone() };
     let other = SegmentConfig { width: 8, ..config.clone() };
     let f = train(&other, &fine, tuned.path(), false, &mut |_| {}).expect("fine-tune");
     assert!(f.history[0].loss < first, "fine-tuned first epoch {} vs fresh {first}", f.history[0].loss);
     let cfg: SegmentConfig = serde_json::from_str(&std::fs::read_to_string(tuned.path().join("config.json")).expect("config")).expect("json");
     assert_eq!(cfg.width, config.width, "the init folder's architecture wins");
+    assert!(cfg.offset_balance && !config.offset_balance, "--offset-balance is saved over the init folder's config");
 
     // The saved model segments a whole scene: one label per point, deterministic.
     let seg = Segmenter::load(out.path()).expect("load");
@@ -86,7 +87,7 @@ fn training_lowers_the_loss_checkpoints_and_resumes() {
 #[test]
 fn training_on_a_missing_set_names_it() {
     let out = tempfile::tempdir().expect("tmp");
-    let options = TrainOptions { data: vec!["/nonexistent/set".into()], epochs: 1, batch: 1, lr: 1e-3, seed: 1, val_fraction: 0.1, max_tiles: 0, init: None };
+    let options = TrainOptions { data: vec!["/nonexistent/set".into()], epochs: 1, batch: 1, lr: 1e-3, seed: 1, val_fraction: 0.1, max_tiles: 0, init: None, offset_balance: false };
     let Err(e) = train(&SegmentConfig::default(), &options, out.path(), false, &mut |_| {}) else { panic!("no error") };
     assert!(format!("{e:#}").contains("/nonexistent/set"), "{e:#}");
 }

@@ -55,6 +55,11 @@ pub struct TrainArgs {
     /// architecture options).
     #[arg(long, conflicts_with = "resume")]
     pub init: Option<PathBuf>,
+    /// Weight each block point's offset loss by 1/√(points of its block in the tile), so
+    /// that blocks seen by few points count about as much as well-seen ones (also on top of
+    /// an `--init` model's config; saved in config.json).
+    #[arg(long)]
+    pub offset_balance: bool,
 }
 
 /// Runs `blockscan train`.
@@ -82,6 +87,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         val_fraction: args.val_fraction,
         max_tiles: args.max_tiles,
         init: args.init.clone(),
+        offset_balance: args.offset_balance,
     };
     let state = train(&config, &options, &args.out, args.resume, &mut |line| println!("{line}"))?;
     if let Some(last) = state.history.last() {

@@ -80,6 +80,10 @@ pub struct SegmentConfig {
     pub region_merge_h: f64,
     /// Weight of the offset loss.
     pub offset_weight: f64,
+    /// Training: weight each block point's offset loss by 1/√(points of its block in the
+    /// tile), scaled to a mean of 1 over the tile's block points, so that a block seen by
+    /// few points counts about as much as a well-seen one.
+    pub offset_balance: bool,
     /// Inference: a point joins a centre within this 3D distance (× reference height).
     pub join_radius_h: f64,
     /// Inference: … and within this embedding distance (squared).
@@ -113,6 +117,7 @@ impl Default for SegmentConfig {
             region_agree_h: 0.08,
             region_merge_h: 0.5,
             offset_weight: 2.0,
+            offset_balance: false,
             join_radius_h: 0.8,
             join_embedding: 1.0,
         }

@@ -29,6 +29,9 @@ pub struct BatchTargets {
     pub offset: Tensor<2>,
     /// Weight of the offset loss.
     pub offset_weight: f64,
+    /// Per-point weight of the offset loss: 0 for ground, else 1 or the balance weight
+    /// ([`SegmentConfig::offset_balance`]).
+    pub offset_point_weight: Tensor<1>,
     /// Pairs per point.
     pub pairs_per_point: usize,
 }
@@ -43,6 +46,7 @@ pub fn batch_targets(tiles: &[&TrainTile], rotations: &[(f32, f32)], config: &Se
     let (mut score, mut block) = (Vec::new(), Vec::new());
     let (mut partner, mut same, mut push, mut weight) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut offset = Vec::with_capacity(3 * n * tiles.len());
+    let mut offset_point_weight = Vec::with_capacity(n * tiles.len());
     for (t, tile) in tiles.iter().enumerate() {
         let base = (t * n) as i64;
         let (s, c) = rotations.get(t).copied().unwrap_or((0.0, 1.0));
@@ -53,6 +57,7 @@ pub fn batch_targets(tiles: &[&TrainTile], rotations: &[(f32, f32)], config: &Se
             score.push(tile.score[i]);
             block.push((tile.instance[i] > 0) as i32 as f32);
         }
+        offset_point_weight.extend(offset_weights(&tile.instance[..n.min(tile.instance.len())], config.offset_balance));
         for i in 0..n {
             let k = config.k;
             for q in 0..p {
@@ -87,6 +92,7 @@ pub fn batch_targets(tiles: &[&TrainTile], rotations: &[(f32, f32)], config: &Se
     BatchTargets {
         offset: Tensor::<2>::from_data(TensorData::new(offset, [rows, 3]), device),
         offset_weight: config.offset_weight,
+        offset_point_weight: f1(offset_point_weight),
         score: f1(score),
         block: f1(block),
         partner: Tensor::<1, Int>::from_data(TensorData::new(partner, [len]), device),
@@ -95,6 +101,26 @@ pub fn batch_targets(tiles: &[&TrainTile], rotations: &[(f32, f32)], config: &Se
         weight: f1(weight),
         pairs_per_point: p,
     }
+}
+
+/// Per-point weights of the offset loss of one tile: 0 for ground; 1 for block points, or
+/// with `balance` 1/√(points of the block in the tile), scaled to a mean of 1 over the
+/// block points.
+pub fn offset_weights(instance: &[i32], balance: bool) -> Vec<f32> {
+    if !balance {
+        return instance.iter().map(|&id| (id > 0) as i32 as f32).collect();
+    }
+    let mut count: std::collections::HashMap<i32, usize> = std::collections::HashMap::new();
+    for &id in instance.iter().filter(|&&id| id > 0) {
+        *count.entry(id).or_default() += 1;
+    }
+    let raw: Vec<f32> = instance.iter().map(|id| count.get(id).map_or(0.0, |&c| 1.0 / (c as f32).sqrt())).collect();
+    let (sum, blocks) = raw.iter().filter(|&&w| w > 0.0).fold((0.0f32, 0usize), |(s, k), &w| (s + w, k + 1));
+    if blocks == 0 {
+        return raw;
+    }
+    let scale = blocks as f32 / sum;
+    raw.into_iter().map(|w| w * scale).collect()
 }
 
 /// The three loss terms and their sum.
@@ -130,7 +156,29 @@ pub fn losses(out: &Outputs, t: &BatchTargets) -> Losses {
     let a = (out.offset.clone() - t.offset.clone()).abs();
     let q = a.clone().clamp_max(1.0);
     let huber = (q.clone().powi_scalar(2).mul_scalar(0.5) + a - q).sum_dim(1).reshape([m]);
-    let offset = huber.mul(t.block.clone()).sum().div(t.block.clone().sum().add_scalar(1.0));
+    let offset = huber.mul(t.offset_point_weight.clone()).sum().div(t.block.clone().sum().add_scalar(1.0));
     let total = sim.clone() + centre.clone().mul_scalar(3.0) + ground.clone() + offset.clone().mul_scalar(t.offset_weight);
     Losses { total, sim, centre, ground, offset }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::offset_weights;
+
+    #[test]
+    fn balanced_offset_weights_favour_small_blocks_and_keep_the_mean() {
+        // Block 1 seen by 16 points, block 2 by 4, two ground points.
+        let mut instance = vec![1; 16];
+        instance.extend([2; 4]);
+        instance.extend([-1, -1]);
+        let plain = offset_weights(&instance, false);
+        assert_eq!(plain.iter().sum::<f32>(), 20.0);
+        assert_eq!(&plain[20..], &[0.0, 0.0]);
+        let w = offset_weights(&instance, true);
+        let mean = w[..20].iter().sum::<f32>() / 20.0;
+        assert!((mean - 1.0).abs() < 1e-5, "mean {mean}");
+        assert!((w[16] / w[0] - 2.0).abs() < 1e-5, "a block of a quarter the points weighs twice per point");
+        assert_eq!(&w[20..], &[0.0, 0.0]);
+        assert!(offset_weights(&[-1, -1], true).iter().all(|&x| x == 0.0));
+    }
 }

@@ -48,6 +48,9 @@ pub struct TrainOptions {
     /// initialisation.
     #[serde(default)]
     pub init: Option<PathBuf>,
+    /// Turn on [`SegmentConfig::offset_balance`], also over an `init` model's config.
+    #[serde(default)]
+    pub offset_balance: bool,
 }
 
 /// One epoch's figures.
@@ -250,6 +253,7 @@ pub fn train(config: &SegmentConfig, options: &TrainOptions, out: &Path, resume:
             }
             None => (config.clone(), SegmentNet::new(config, &device)),
         };
+        let config = SegmentConfig { offset_balance: config.offset_balance || options.offset_balance, ..config };
         let state = TrainState {
             command: std::env::args().collect::<Vec<_>>().join(" "),
             options: options.clone(),
