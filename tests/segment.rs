@@ -85,6 +85,30 @@ fn training_lowers_the_loss_checkpoints_and_resumes() {
 }
 
 #[test]
+fn a_model_with_normal_inputs_trains_saves_and_segments() {
+    let data = tempfile::tempdir().expect("tmp");
+    tiny_set(data.path());
+    let out = tempfile::tempdir().expect("tmp");
+    let config = SegmentConfig { points_per_tile: 256, width: 16, embed_dim: 8, k: 8, ref_height_m: 2.0, normals: true, ..SegmentConfig::default() };
+    let options = TrainOptions { data: vec![data.path().to_path_buf()], epochs: 1, batch: 2, lr: 3e-3, seed: 1, val_fraction: 0.34, max_tiles: 0, init: None, offset_balance: false };
+    train(&config, &options, out.path(), false, &mut |_| {}).expect("train");
+    let seg = Segmenter::load(out.path()).expect("load");
+    assert!(seg.config.normals, "the input choice is saved in config.json");
+    let scene = blockscan::segment::dataset::read_scene(
+        data.path(),
+        &blockscan::synth::write::read_manifest(&data.path().join("manifest.json")).expect("manifest").0.scenes[0],
+    )
+    .expect("scene");
+    let cancel = AtomicBool::new(false);
+    let a = seg.segment(&scene.points, &scene.sensor, 1, &|_| {}, &cancel).expect("segment");
+    assert_eq!(a.labels.len(), scene.points.len());
+    assert_eq!(a, seg.segment(&scene.points, &scene.sensor, 1, &|_| {}, &cancel).expect("segment"));
+    // A config written before the option existed loads as a model without normals.
+    let old: SegmentConfig = serde_json::from_str(r#"{"backbone": "edgeconv", "width": 16}"#).expect("json");
+    assert!(!old.normals && old.inputs() == SegmentConfig::INPUTS);
+}
+
+#[test]
 fn training_on_a_missing_set_names_it() {
     let out = tempfile::tempdir().expect("tmp");
     let options = TrainOptions { data: vec!["/nonexistent/set".into()], epochs: 1, batch: 1, lr: 1e-3, seed: 1, val_fraction: 0.1, max_tiles: 0, init: None, offset_balance: false };

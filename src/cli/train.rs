@@ -60,6 +60,10 @@ pub struct TrainArgs {
     /// an `--init` model's config; saved in config.json).
     #[arg(long)]
     pub offset_balance: bool,
+    /// Feed each point's surface normal to the network besides its position and sensor
+    /// (an architecture option: saved in config.json).
+    #[arg(long)]
+    pub normals: bool,
 }
 
 /// Runs `blockscan train`.
@@ -76,6 +80,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         width: args.width,
         points_per_tile: args.points,
         ref_height_m: ref_height,
+        normals: args.normals,
         ..SegmentConfig::default()
     };
     let options = TrainOptions {

@@ -197,11 +197,13 @@ const RESEGMENT_SEED: u64 = 0x5EED;
 /// The network on the survey points where `mask` is set, alone (refinement's
 /// [`refine::Resegment`]): its instances as lists of survey point indices; none when it fails.
 #[cfg(feature = "learn")]
-fn instances_of_subset(segmenter: &crate::segment::infer::Segmenter, points: &[Vec3], sensor: &[i32], mask: &[bool], seed: u64, cancel: &AtomicBool) -> Vec<Vec<u32>> {
+#[allow(clippy::too_many_arguments)]
+fn instances_of_subset(segmenter: &crate::segment::infer::Segmenter, points: &[Vec3], normals: &[Vec3], sensor: &[i32], mask: &[bool], seed: u64, cancel: &AtomicBool) -> Vec<Vec<u32>> {
     let idx: Vec<u32> = (0..points.len() as u32).filter(|&i| mask.get(i as usize).copied().unwrap_or(false)).collect();
     let pts: Vec<Vec3> = idx.iter().map(|&i| points[i as usize]).collect();
+    let nrm: Vec<Vec3> = idx.iter().filter_map(|&i| normals.get(i as usize).copied()).collect();
     let sen: Vec<i32> = idx.iter().map(|&i| sensor.get(i as usize).copied().unwrap_or(2)).collect();
-    let Ok(r) = segmenter.segment(&pts, &sen, seed, &|_| {}, cancel) else { return Vec::new() };
+    let Ok(r) = segmenter.segment_with_normals(&pts, Some(&nrm), &sen, seed, &|_| {}, cancel) else { return Vec::new() };
     let mut groups: BTreeMap<i32, Vec<u32>> = BTreeMap::new();
     for (k, &l) in r.labels.iter().enumerate() {
         if l >= 0 {
@@ -225,6 +227,12 @@ pub fn detect(
     if points.is_empty() {
         bail!("the scene has no points");
     }
+    let normals_started = Instant::now();
+    // Normals once for the whole survey (the pose stage and refinement re-orient them per
+    // point set, as estimating them on the set would; a network with normal inputs takes
+    // them too).
+    let survey_normals = crate::pose::normals::estimate_normals(&points, crate::pose::FitParams::default().normal_k)?;
+    let normals_time = normals_started.elapsed();
     let t = Instant::now();
     progress(Stage::Segment, 0.0);
     #[cfg(feature = "learn")]
@@ -237,7 +245,7 @@ pub fn detect(
                 if let Some(c) = options.clustering {
                     loaded.config.clustering = c;
                 }
-                let s = loaded.segment(&points, &sensor, options.seed, &|f| progress(Stage::Segment, f), cancel)?;
+                let s = loaded.segment_with_normals(&points, Some(&survey_normals), &sensor, options.seed, &|f| progress(Stage::Segment, f), cancel)?;
                 segmenter = Some(loaded);
                 (s.labels, Some(s.foreground))
             }
@@ -265,10 +273,6 @@ pub fn detect(
         bail!("cancelled");
     }
 
-    let normals_started = Instant::now();
-    // Normals once for the whole survey (the pose stage and refinement re-orient them per
-    // point set, as estimating them on the set would).
-    let survey_normals = crate::pose::normals::estimate_normals(&points, crate::pose::FitParams::default().normal_k)?;
     let normals_of = |idx: &[u32]| -> (Vec<Vec3>, Vec<Vec3>) {
         let pts: Vec<Vec3> = idx.iter().map(|&i| points[i as usize]).collect();
         let raw: Vec<Vec3> = idx.iter().map(|&i| survey_normals[i as usize]).collect();
@@ -292,7 +296,6 @@ pub fn detect(
         })
         .collect();
 
-    let normals_time = normals_started.elapsed();
     let t = Instant::now();
     let model_params = ModelParams::default();
     let models = load_models(catalog, options.types.as_deref(), &model_params, &options.model_cache)?;
@@ -408,9 +411,9 @@ pub fn detect(
                 let foreground = foreground.clone().unwrap_or_else(|| labels.iter().map(|&l| l >= 0).collect());
                 // The network once more on the points the first blocks leave unexplained.
                 #[cfg(feature = "learn")]
-                let (all_points, all_sensors) = (&points, &sensor);
+                let (all_points, all_normals, all_sensors) = (&points, &survey_normals, &sensor);
                 #[cfg(feature = "learn")]
-                let resegment = segmenter.as_ref().map(|s| move |mask: &[bool]| instances_of_subset(s, all_points, all_sensors, mask, seed ^ RESEGMENT_SEED, cancel));
+                let resegment = segmenter.as_ref().map(|s| move |mask: &[bool]| instances_of_subset(s, all_points, all_normals, all_sensors, mask, seed ^ RESEGMENT_SEED, cancel));
                 #[cfg(feature = "learn")]
                 let resegment = resegment.as_ref().map(|f| f as &refine::Resegment);
                 #[cfg(not(feature = "learn"))]

@@ -84,6 +84,10 @@ pub struct SegmentConfig {
     /// tile), scaled to a mean of 1 over the tile's block points, so that a block seen by
     /// few points counts about as much as a well-seen one.
     pub offset_balance: bool,
+    /// Inputs add each point's surface normal (from its [`NORMAL_K`] nearest points of the
+    /// full-resolution cloud, turned upwards), so that the network sees the local shape of
+    /// points its tile sample leaves out.
+    pub normals: bool,
     /// Inference: a point joins a centre within this 3D distance (× reference height).
     pub join_radius_h: f64,
     /// Inference: … and within this embedding distance (squared).
@@ -118,14 +122,36 @@ impl Default for SegmentConfig {
             region_merge_h: 0.5,
             offset_weight: 2.0,
             offset_balance: false,
+            normals: false,
             join_radius_h: 0.8,
             join_embedding: 1.0,
         }
     }
 }
 
+/// Neighbours of the normals fed to the network ([`SegmentConfig::normals`]).
+pub const NORMAL_K: usize = 12;
+
 impl SegmentConfig {
-    /// Number of input features per point: x, y, z (tile-local, / reference height) and
-    /// the sensor (UAV, MBES) one-hot.
+    /// Input features per point without normals: x, y, z (tile-local, / reference height)
+    /// and the sensor (UAV, MBES) one-hot.
     pub const INPUTS: usize = 5;
+
+    /// Input features per point of this config: [`Self::INPUTS`], then the normal's x, y, z
+    /// where [`Self::normals`] is set.
+    pub fn inputs(&self) -> usize {
+        Self::INPUTS + if self.normals { 3 } else { 0 }
+    }
+}
+
+/// Normals for the network's input: PCA of the `NORMAL_K` nearest points, each turned to
+/// point upwards (its sign is all a network can use consistently); empty where `points`
+/// has fewer than 3.
+pub fn input_normals(points: &[glam::Vec3]) -> Vec<glam::Vec3> {
+    crate::pose::normals::estimate_normals(points, NORMAL_K).map(|n| n.into_iter().map(upwards).collect()).unwrap_or_default()
+}
+
+/// A normal turned to point upwards (z ≥ 0), as the network takes it.
+pub fn upwards(v: glam::Vec3) -> glam::Vec3 {
+    if v.z < 0.0 { -v } else { v }
 }

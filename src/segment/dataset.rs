@@ -41,6 +41,13 @@ pub struct LabelledScene {
     pub centres: HashMap<i32, Vec3>,
 }
 
+impl LabelledScene {
+    /// The network's input normals where `config` asks for them, else none.
+    pub fn normals_for(&self, config: &SegmentConfig) -> Vec<Vec3> {
+        if config.normals { super::config::input_normals(&self.points) } else { Vec::new() }
+    }
+}
+
 /// Reads a scene of a manifest.
 pub fn read_scene(base: &Path, entry: &SceneEntry) -> Result<LabelledScene> {
     let inputs: Vec<Input> = entry.clouds.iter().map(|c| Input { path: base.join(c), sensor: None }).collect();
@@ -68,13 +75,14 @@ pub fn scene_tiles(scene: &LabelledScene, config: &SegmentConfig, seed: u64) -> 
     let h = config.ref_height_m as f32;
     let tiles = tile_indices(&scene.points, config.tile_size_h as f32 * h, config.tile_overlap_h as f32 * h);
     let r = config.score_radius_h as f32 * h;
+    let normals = scene.normals_for(config);
     tiles
         .iter()
         .enumerate()
         .filter(|(_, t)| t.len() >= config.points_per_tile / 4)
         .map(|(ti, t)| {
             let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (ti as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-            let sample = sample_tile(&scene.points, &|i| scene.sensor[i], t, config.points_per_tile, config.k * config.dilation.max(1), h, &mut rng);
+            let sample = sample_tile(&scene.points, &normals, &|i| scene.sensor[i], t, config.points_per_tile, config.k * config.dilation.max(1), h, &mut rng);
             let instance: Vec<i32> = sample.source.iter().map(|&i| scene.instance[i as usize]).collect();
             let score = sample
                 .source

@@ -95,11 +95,31 @@ impl Segmenter {
     /// `progress` gets the share of tiles done; `cancel` stops between tiles (an error).
     /// Tiles run in parallel (rayon); the result does not depend on the scheduling.
     pub fn segment(&self, points: &[Vec3], sensor: &[i32], seed: u64, progress: &(dyn Fn(f32) + Sync), cancel: &AtomicBool) -> Result<Segmentation> {
+        self.segment_with_normals(points, None, sensor, seed, progress, cancel)
+    }
+
+    /// [`Self::segment`] with the points' normals where they are already estimated (from
+    /// [`super::config::NORMAL_K`] neighbours, either sign); a model with normal inputs
+    /// estimates them itself when `normals` is `None` or of the wrong length.
+    pub fn segment_with_normals(
+        &self,
+        points: &[Vec3],
+        normals: Option<&[Vec3]>,
+        sensor: &[i32],
+        seed: u64,
+        progress: &(dyn Fn(f32) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<Segmentation> {
         use rayon::prelude::*;
         let c = &self.config;
         let h = c.ref_height_m as f32;
         let (size, overlap) = (c.tile_size_h as f32 * h, c.tile_overlap_h as f32 * h);
         let tiles = make_tiles(points, size, overlap);
+        let normals = match normals {
+            _ if !c.normals => Vec::new(),
+            Some(given) if given.len() == points.len() => given.iter().map(|&v| super::config::upwards(v)).collect(),
+            _ => super::config::input_normals(points),
+        };
         let done = std::sync::atomic::AtomicUsize::new(0);
         let runs: Vec<Result<Option<TileRun>>> = tiles
             .par_iter()
@@ -108,7 +128,7 @@ impl Segmenter {
                 if cancel.load(Ordering::Relaxed) {
                     bail!("cancelled");
                 }
-                let r = self.run_tile(points, sensor, seed, t, square, overlap);
+                let r = self.run_tile(points, &normals, sensor, seed, t, square, overlap);
                 progress(done.fetch_add(1, Ordering::Relaxed) as f32 / tiles.len().max(1) as f32);
                 r
             })
@@ -156,7 +176,8 @@ impl Segmenter {
 
     /// One tile: sample, network, instances, labels carried to every point of the tile by
     /// its nearest sampled point (kd-tree); `None` for tiles too small to hold a block.
-    fn run_tile(&self, points: &[Vec3], sensor: &[i32], seed: u64, t: usize, square: &super::tiles::Tile, overlap: f32) -> Result<Option<TileRun>> {
+    #[allow(clippy::too_many_arguments)]
+    fn run_tile(&self, points: &[Vec3], normals: &[Vec3], sensor: &[i32], seed: u64, t: usize, square: &super::tiles::Tile, overlap: f32) -> Result<Option<TileRun>> {
         use kiddo::{ImmutableKdTree, SquaredEuclidean};
         let c = &self.config;
         let h = c.ref_height_m as f32;
@@ -165,9 +186,9 @@ impl Segmenter {
             return Ok(None);
         }
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (t as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-        let sample = sample_tile(points, &|i| sensor.get(i).copied().unwrap_or(2), tile, c.points_per_tile, c.k * c.dilation.max(1), h, &mut rng);
+        let sample = sample_tile(points, normals, &|i| sensor.get(i).copied().unwrap_or(2), tile, c.points_per_tile, c.k * c.dilation.max(1), h, &mut rng);
         let n = c.points_per_tile;
-        let x = Tensor::<2>::from_data(TensorData::new(sample.inputs.clone(), [n, SegmentConfig::INPUTS]), &self.device);
+        let x = Tensor::<2>::from_data(TensorData::new(sample.inputs.clone(), [n, c.inputs()]), &self.device);
         let (near, wide) = sample.graphs(c.k, c.dilation, 0);
         let out = self.model.forward(x, &Graphs::new(near, wide, &self.device), 1, c.k);
         let score: Vec<f32> = out.score.into_data().try_to_vec::<f32>().unwrap_or_default();

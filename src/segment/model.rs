@@ -88,7 +88,7 @@ impl SegmentNet {
     /// A freshly initialised network for `config`.
     pub fn new(config: &SegmentConfig, device: &Device) -> SegmentNet {
         let w = config.width;
-        let c = SegmentConfig::INPUTS;
+        let c = config.inputs();
         let (edge, point) = match config.backbone {
             Backbone::EdgeConv => (vec![EdgeConv::new(c, w, device), EdgeConv::new(w, w, device), EdgeConv::new(w, w, device)], vec![]),
             Backbone::PointNet => (

@@ -86,7 +86,8 @@ pub struct TileSample {
     pub source: Vec<u32>,
     /// Tile-local coordinates divided by the reference height.
     pub local: Vec<Vec3>,
-    /// Network inputs, [`super::SegmentConfig::INPUTS`] per point.
+    /// Network inputs per point: [`super::SegmentConfig::INPUTS`], then the normal where
+    /// normals were given.
     pub inputs: Vec<f32>,
     /// The tile centre (source frame) subtracted from the points.
     pub centre: Vec3,
@@ -117,8 +118,11 @@ impl TileSample {
 /// Samples `n` of a tile's points (without replacement when it has enough, else every
 /// point and then repeats), centres them on the tile's mean, scales by `ref_height` and
 /// builds the kNN graph (`k` neighbours per point). `sensor_of(i)` is 0 for UAV, 1 for MBES, other for neither.
+/// `normals` (one per point of `points`, or empty for none) are appended to the inputs.
+#[allow(clippy::too_many_arguments)]
 pub fn sample_tile(
     points: &[Vec3],
+    normals: &[Vec3],
     sensor_of: &dyn Fn(usize) -> i32,
     tile: &[u32],
     n: usize,
@@ -147,10 +151,14 @@ pub fn sample_tile(
     }
     centre /= tile.len().max(1) as f32;
     let local: Vec<Vec3> = source.iter().map(|&i| (points[i as usize] - centre) / ref_height).collect();
-    let mut inputs = Vec::with_capacity(n * super::SegmentConfig::INPUTS);
+    let mut inputs = Vec::with_capacity(n * (super::SegmentConfig::INPUTS + 3));
     for (p, &i) in local.iter().zip(&source) {
         let s = sensor_of(i as usize);
         inputs.extend_from_slice(&[p.x, p.y, p.z, (s == 0) as i32 as f32, (s == 1) as i32 as f32]);
+        if !normals.is_empty() {
+            let v = normals.get(i as usize).copied().unwrap_or(Vec3::Z);
+            inputs.extend_from_slice(&[v.x, v.y, v.z]);
+        }
     }
     let knn = knn(&local, k);
     TileSample { source, local, inputs, centre, knn, knn_per_point: k }
@@ -219,8 +227,29 @@ mod tests {
         mid.sort();
         assert_eq!(mid, vec![4, 6]);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-        let s = sample_tile(&pts, &|_| 0, &[0, 1, 2], 5, 2, 1.0, &mut rng);
+        let s = sample_tile(&pts, &[], &|_| 0, &[0, 1, 2], 5, 2, 1.0, &mut rng);
         assert_eq!(s.source.len(), 5);
         assert_eq!(s.knn.len(), 10);
+        assert_eq!(s.inputs.len(), 5 * crate::segment::SegmentConfig::INPUTS);
+        // Normals follow the position and sensor of each sampled point.
+        let normals: Vec<Vec3> = (0..10).map(|i| Vec3::new(0.0, 0.1 * i as f32, 1.0)).collect();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let s = sample_tile(&pts, &normals, &|_| 0, &[0, 1, 2], 5, 2, 1.0, &mut rng);
+        let w = crate::segment::SegmentConfig::INPUTS + 3;
+        assert_eq!(s.inputs.len(), 5 * w);
+        for (row, &i) in s.inputs.chunks(w).zip(&s.source) {
+            assert_eq!(&row[5..], &normals[i as usize].to_array());
+        }
+    }
+
+    #[test]
+    fn input_normals_point_upwards() {
+        // A tilted plane: every normal has a non-negative z and is perpendicular to it.
+        let pts: Vec<Vec3> = (0..100).map(|i| Vec3::new((i % 10) as f32, (i / 10) as f32, 0.5 * (i % 10) as f32)).collect();
+        let n = crate::segment::config::input_normals(&pts);
+        assert_eq!(n.len(), pts.len());
+        let truth = Vec3::new(-0.5, 0.0, 1.0).normalize();
+        assert!(n.iter().all(|v| v.z >= 0.0 && v.dot(truth) > 0.99), "{:?}", &n[..3]);
+        assert!(crate::segment::config::input_normals(&pts[..2]).is_empty());
     }
 }

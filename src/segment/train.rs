@@ -98,7 +98,7 @@ fn manifest_path(data: &Path) -> PathBuf {
 /// (returned as (sin, cos) per tile).
 fn batch_inputs(tiles: &[&TrainTile], config: &SegmentConfig, rng: Option<&mut ChaCha8Rng>, device: &Device) -> (Tensor<2>, Graphs, Vec<(f32, f32)>) {
     let n = config.points_per_tile;
-    let c = SegmentConfig::INPUTS;
+    let c = config.inputs();
     let mut x = Vec::with_capacity(tiles.len() * n * c);
     let (mut near, mut wide) = (Vec::with_capacity(tiles.len() * n * config.k), Vec::with_capacity(tiles.len() * n * config.k));
     let mut rng = rng;
@@ -112,7 +112,10 @@ fn batch_inputs(tiles: &[&TrainTile], config: &SegmentConfig, rng: Option<&mut C
         for row in tile.sample.inputs.chunks(c) {
             let (px, py) = (row[0], row[1]);
             x.extend_from_slice(&[co * px - s * py, s * px + co * py]);
-            x.extend_from_slice(&row[2..]);
+            x.extend_from_slice(&row[2..SegmentConfig::INPUTS]);
+            if let [nx, ny, nz] = row[SegmentConfig::INPUTS..] {
+                x.extend_from_slice(&[co * nx - s * ny, s * nx + co * ny, nz]);
+            }
         }
         let (a, b) = tile.sample.graphs(config.k, config.dilation, (t * n) as i64);
         near.extend(a);
@@ -353,4 +356,31 @@ pub fn train(config: &SegmentConfig, options: &TrainOptions, out: &Path, resume:
         crate::fs::write_bytes_atomic(&out.join(STATE_FILE), serde_json::to_string_pretty(&state)?.as_bytes())?;
     }
     Ok(state)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec3;
+
+    #[test]
+    fn augmentation_turns_normals_with_positions() {
+        let config = SegmentConfig { points_per_tile: 4, k: 2, dilation: 1, normals: true, ..SegmentConfig::default() };
+        let pts: Vec<Vec3> = (0..4).map(|i| Vec3::new(i as f32, 1.0, 0.5 * i as f32)).collect();
+        let normals: Vec<Vec3> = (0..4).map(|i| Vec3::new(1.0, 0.0, 0.1 * i as f32).normalize()).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let sample = super::super::tiles::sample_tile(&pts, &normals, &|_| 1, &[0, 1, 2, 3], 4, 2, 1.0, &mut rng);
+        let tile = TrainTile { sample, instance: vec![1; 4], score: vec![0.0; 4], offset: vec![0.0; 12] };
+        let (x, _, rotations) = batch_inputs(&[&tile], &config, Some(&mut rng), &Device::flex());
+        let x: Vec<f32> = x.into_data().try_to_vec::<f32>().expect("data");
+        let (s, c) = rotations[0];
+        let w = config.inputs();
+        for (got, given) in x.chunks(w).zip(tile.sample.inputs.chunks(w)) {
+            let turn = |a: f32, b: f32| [c * a - s * b, s * a + c * b];
+            assert_eq!(&got[..2], &turn(given[0], given[1]));
+            assert_eq!(&got[2..5], &given[2..5]);
+            assert_eq!(&got[5..7], &turn(given[5], given[6]));
+            assert_eq!(got[7], given[7]);
+        }
+    }
 }
