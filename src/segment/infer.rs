@@ -188,6 +188,9 @@ impl Segmenter {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (t as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let sample = sample_tile(points, normals, &|i| sensor.get(i).copied().unwrap_or(2), tile, c.points_per_tile, c.k * c.dilation.max(1), h, &mut rng);
         let n = c.points_per_tile;
+        if sample.inputs.len() != n * c.inputs() {
+            bail!("the model takes {} inputs per point, the tile gives {} (no normals could be estimated)", c.inputs(), sample.inputs.len() / n.max(1));
+        }
         let x = Tensor::<2>::from_data(TensorData::new(sample.inputs.clone(), [n, c.inputs()]), &self.device);
         let (near, wide) = sample.graphs(c.k, c.dilation, 0);
         let out = self.model.forward(x, &Graphs::new(near, wide, &self.device), 1, c.k);
