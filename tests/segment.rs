@@ -29,6 +29,12 @@ fn tiny_set(dir: &Path) {
     write_manifest(&dir.join("manifest.json"), &m).expect("manifest");
 }
 
+/// The first scene of the set in `dir`, with its truth.
+fn first_scene(dir: &Path) -> blockscan::segment::dataset::LabelledScene {
+    let (manifest, _) = blockscan::synth::write::read_manifest(&dir.join("manifest.json")).expect("manifest");
+    blockscan::segment::dataset::read_scene(dir, &manifest.scenes[0]).expect("scene")
+}
+
 #[test]
 fn training_lowers_the_loss_checkpoints_and_resumes() {
     let data = tempfile::tempdir().expect("tmp");
@@ -64,11 +70,7 @@ fn training_lowers_the_loss_checkpoints_and_resumes() {
 
     // The saved model segments a whole scene: one label per point, deterministic.
     let seg = Segmenter::load(out.path()).expect("load");
-    let scene = blockscan::segment::dataset::read_scene(
-        data.path(),
-        &blockscan::synth::write::read_manifest(&data.path().join("manifest.json")).expect("manifest").0.scenes[0],
-    )
-    .expect("scene");
+    let scene = first_scene(data.path());
     let cancel = AtomicBool::new(false);
     let a = seg.segment(&scene.points, &scene.sensor, 1, &|_| {}, &cancel).expect("segment");
     let b = seg.segment(&scene.points, &scene.sensor, 1, &|_| {}, &cancel).expect("segment");
@@ -94,11 +96,7 @@ fn a_model_with_normal_inputs_trains_saves_and_segments() {
     train(&config, &options, out.path(), false, &mut |_| {}).expect("train");
     let seg = Segmenter::load(out.path()).expect("load");
     assert!(seg.config.normals, "the input choice is saved in config.json");
-    let scene = blockscan::segment::dataset::read_scene(
-        data.path(),
-        &blockscan::synth::write::read_manifest(&data.path().join("manifest.json")).expect("manifest").0.scenes[0],
-    )
-    .expect("scene");
+    let scene = first_scene(data.path());
     let cancel = AtomicBool::new(false);
     let a = seg.segment(&scene.points, &scene.sensor, 1, &|_| {}, &cancel).expect("segment");
     assert_eq!(a.labels.len(), scene.points.len());
