@@ -834,15 +834,21 @@ fn untaken_evidence(survey: &Survey, j: &Judged, taken: &[bool], p: &RefineParam
 
 /// One round of steps 1–3: polishes, removes duplicates, assigns points. Returns the
 /// accepted blocks and the label (block id) per point.
-/// `foreground` loses the points of fits found to be ground (flat), so that later rounds
-/// do not seed balls there.
+/// `seeds` (the points later rounds may seed balls from) loses the points of fits found to
+/// be ground (flat), so that later rounds do not seed balls there; blocks are judged by
+/// the segmentation's own call, `foreground`, which no wrong fit changes: a flat wrong fit
+/// on part of a block used to take the block's points out of the judgement too, and the
+/// block's right pose then failed as too little called block (MBES development sets:
+/// detection 95.6 / 86.6 → 95.4 / 87.5 %).
+#[allow(clippy::too_many_arguments)]
 fn assign(
     survey: &Survey,
     models: &[&PoseModel],
     blocks: Vec<Fitted>,
     polished: &mut std::collections::HashSet<i32>,
     judged: &mut std::collections::HashMap<i32, Judged>,
-    foreground: &mut [bool],
+    seeds: &mut [bool],
+    foreground: &[bool],
     p: &RefineParams,
 ) -> (Vec<Fitted>, Vec<i32>) {
     let mut blocks = blocks;
@@ -907,7 +913,7 @@ fn assign(
         let ground = p.ground_like(j.thickness, called, e.len());
         if ground {
             for &(i, _) in e {
-                if let Some(f) = foreground.get_mut(i as usize) {
+                if let Some(f) = seeds.get_mut(i as usize) {
                     *f = false;
                 }
             }
@@ -1036,8 +1042,9 @@ pub fn refine_around_settled(
     let p = &calibrated;
     let mut polished = settled.clone();
     let mut judged = std::collections::HashMap::new();
-    let mut foreground: Vec<bool> = (0..survey.points.len()).map(|i| foreground.get(i).copied().unwrap_or(false)).collect();
-    let (mut blocks, mut labels) = assign(survey, models, blocks, &mut polished, &mut judged, &mut foreground, p);
+    let foreground: Vec<bool> = (0..survey.points.len()).map(|i| foreground.get(i).copied().unwrap_or(false)).collect();
+    let mut seeds = foreground.clone();
+    let (mut blocks, mut labels) = assign(survey, models, blocks, &mut polished, &mut judged, &mut seeds, &foreground, p);
     let reach = models.iter().map(|m| m.diameter).fold(0.0f32, f32::max) * 0.5;
     let mut next_id = blocks.iter().map(|f| f.id).chain(segments.iter().copied()).max().unwrap_or(0) + 1;
     // Blocks that had their bigger-type fit ([`RefineParams::rehypothesise_bigger`]).
@@ -1047,7 +1054,7 @@ pub fn refine_around_settled(
         // seeds a ball of unexplained points (fragments of one block in several segments
         // come together) that is fitted once.
         let mut pieces: std::collections::BTreeMap<(i32, i32, i32), Vec<u32>> = std::collections::BTreeMap::new();
-        let unexplained: Vec<bool> = labels.iter().enumerate().map(|(i, &l)| l < 0 && foreground.get(i).copied().unwrap_or(false)).collect();
+        let unexplained: Vec<bool> = labels.iter().enumerate().map(|(i, &l)| l < 0 && seeds.get(i).copied().unwrap_or(false)).collect();
         let group: Vec<i32> = match p.leftover_seeds {
             LeftoverSeeds::SegmentCells => segments.iter().map(|&s| s.max(-1)).collect(),
             LeftoverSeeds::Components => survey.components(&unexplained, p.component_link_m),
@@ -1086,7 +1093,7 @@ pub fn refine_around_settled(
             let ball: Vec<u32> = found
                 .iter()
                 .map(|n| n.item)
-                .filter(|&i| labels[i as usize] < 0 && foreground.get(i as usize).copied().unwrap_or(false) && !used[i as usize])
+                .filter(|&i| labels[i as usize] < 0 && seeds.get(i as usize).copied().unwrap_or(false) && !used[i as usize])
                 .collect();
             if ball.len() < p.min_ball_points {
                 continue;
@@ -1106,7 +1113,7 @@ pub fn refine_around_settled(
                 let c = f.position().as_vec3();
                 let r = 0.8 * reach;
                 let found = survey.tree.query(&c.to_array()).within::<SquaredEuclidean<f32>>(r * r).unsorted().execute();
-                let mut ball: Vec<u32> = found.iter().map(|n| n.item).filter(|&i| foreground.get(i as usize).copied().unwrap_or(false)).collect();
+                let mut ball: Vec<u32> = found.iter().map(|n| n.item).filter(|&i| seeds.get(i as usize).copied().unwrap_or(false)).collect();
                 // Where the accepted blocks explain nearly everything around, there is
                 // nothing for a competing hypothesis to win.
                 let unexplained = ball.iter().filter(|&&i| labels[i as usize] < 0).count();
@@ -1120,7 +1127,7 @@ pub fn refine_around_settled(
         }
         let mut replaced_any = false;
         if p.rehypothesise_bigger {
-            let replaced = bigger_fits(survey, models, &blocks, &checked, &labels, &foreground, reach, p, refit);
+            let replaced = bigger_fits(survey, models, &blocks, &checked, &labels, &seeds, reach, p, refit);
             checked.extend(blocks.iter().map(|f| f.id));
             replaced_any = !replaced.is_empty();
             for (id, y) in replaced {
@@ -1152,7 +1159,7 @@ pub fn refine_around_settled(
             break;
         }
         blocks.extend(extra);
-        (blocks, labels) = assign(survey, models, blocks, &mut polished, &mut judged, &mut foreground, p);
+        (blocks, labels) = assign(survey, models, blocks, &mut polished, &mut judged, &mut seeds, &foreground, p);
     }
     (blocks, labels)
 }
@@ -1222,6 +1229,7 @@ pub fn merge_runs(
     // Every candidate was polished (and re-typed) in its own run.
     let mut polished: std::collections::HashSet<i32> = candidates.iter().map(|f| f.id).collect();
     let mut judged = std::collections::HashMap::new();
-    let mut foreground: Vec<bool> = (0..survey.points.len()).map(|i| foreground.get(i).copied().unwrap_or(false)).collect();
-    assign(survey, models, candidates, &mut polished, &mut judged, &mut foreground, &calibrated)
+    let foreground: Vec<bool> = (0..survey.points.len()).map(|i| foreground.get(i).copied().unwrap_or(false)).collect();
+    let mut seeds = foreground.clone();
+    assign(survey, models, candidates, &mut polished, &mut judged, &mut seeds, &foreground, &calibrated)
 }
