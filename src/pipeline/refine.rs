@@ -908,7 +908,8 @@ fn assign(
         if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
             let w = blocks[k].position();
             let mbes = e.iter().filter(|(i, _)| survey.is_mbes(*i)).count();
-            eprintln!("refine: block {} at ({:.2}, {:.2}, {:.2}) fitness {:.2} explained {} mbes {} free {:.3} inside {} thickness {:.3} foreground {}", blocks[k].id, w.x, w.y, w.z, blocks[k].fit.winner().scores.fitness, e.len(), mbes, j.free, j.inside, j.thickness, called);
+            let already = e.iter().filter(|(i, _)| taken[*i as usize]).count();
+            eprintln!("refine: block {} at ({:.2}, {:.2}, {:.2}) fitness {:.2} explained {} mbes {} free {:.3} inside {} thickness {:.3} foreground {} taken {already}", blocks[k].id, w.x, w.y, w.z, blocks[k].fit.winner().scores.fitness, e.len(), mbes, j.free, j.inside, j.thickness, called);
         }
         let ground = p.ground_like(j.thickness, called, e.len());
         if ground {
