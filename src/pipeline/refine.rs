@@ -839,7 +839,7 @@ fn untaken_evidence(survey: &Survey, j: &Judged, taken: &[bool], p: &RefineParam
 /// the segmentation's own call, `foreground`, which no wrong fit changes: a flat wrong fit
 /// on part of a block used to take the block's points out of the judgement too, and the
 /// block's right pose then failed as too little called block (MBES development sets:
-/// detection 95.6 / 86.6 → 95.4 / 87.5 %).
+/// detection 95.6 / 86.6 → 95.4 / 87.4 %).
 #[allow(clippy::too_many_arguments)]
 fn assign(
     survey: &Survey,
