@@ -388,7 +388,7 @@ impl<'a> Survey<'a> {
     /// counting points inside: the closeness of every point within tolerance of its
     /// surface. A trial whose bound does not beat a bar cannot win.
     pub fn evidence_bound(&self, model: &PoseModel, rotation: DMat3, position: DVec3, p: &RefineParams) -> f32 {
-        let reach = 0.5 * model.diameter + p.mbes_tolerance_m.max(p.uav_tolerance_m);
+        let reach = model.radius + p.mbes_tolerance_m.max(p.uav_tolerance_m);
         let rt = rotation.transpose();
         let found = self.tree.query(&position.as_vec3().to_array()).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();
         found
@@ -415,7 +415,7 @@ impl<'a> Survey<'a> {
 
     /// [`Self::explained`], the points inside the solid, and the points outside it whose beam crosses it.
     pub fn explained_inside_crossed(&self, model: &PoseModel, rotation: DMat3, position: DVec3, p: &RefineParams) -> (Vec<(u32, f32)>, usize, usize) {
-        let reach = 0.5 * model.diameter + p.mbes_tolerance_m.max(p.uav_tolerance_m);
+        let reach = model.radius + p.mbes_tolerance_m.max(p.uav_tolerance_m);
         let rt = rotation.transpose();
         let found = self.tree.query(&position.as_vec3().to_array()).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();
         let (mut inside, mut crossed) = (0, 0);
@@ -570,7 +570,7 @@ fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefinePara
         }
         // It can only win with more evidence than points within its reach: skip it cheaply
         // when there are not that many (most blocks, whose neighbours are explained).
-        let reach = 0.6 * model.diameter + p.mbes_tolerance_m.max(p.uav_tolerance_m);
+        let reach = model.radius + p.mbes_tolerance_m.max(p.uav_tolerance_m);
         let within = survey.tree.query(&f.position().as_vec3().to_array()).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();
         let bar = best.as_ref().map_or(RETYPE_GAIN * own_evidence, |b| b.1);
         if within.len() as f32 <= bar {
@@ -771,7 +771,7 @@ fn bigger_fits(
 /// too far apart to touch.
 pub fn mutual_penetration(models: &[&PoseModel], a: &Fitted, b: &Fitted, depth_rel: f32) -> f32 {
     let (Some(ma), Some(mb)) = (models.get(a.model), models.get(b.model)) else { return 0.0 };
-    if a.position().distance(b.position()) as f32 > 0.5 * (ma.diameter + mb.diameter) {
+    if a.position().distance(b.position()) as f32 > ma.radius + mb.radius {
         return 0.0;
     }
     penetration(ma, a, mb, b, depth_rel).max(penetration(mb, b, ma, a, depth_rel))
