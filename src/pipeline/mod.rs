@@ -5,6 +5,7 @@
 //! re-assign the points, duplicates go, leftovers are fitted again) → a plan and per-point
 //! labels. Stages report progress and stop at the next check when `cancel` is set.
 
+pub mod loose;
 pub mod refine;
 pub mod screen;
 pub mod snap;
@@ -164,6 +165,48 @@ pub fn survey_beams(scene: &Scene) -> Vec<Vec3> {
         return Vec::new();
     }
     scene.clouds.iter().flat_map(|c| (0..c.len()).map(move |i| c.beam(i).unwrap_or(Vec3::ZERO))).collect()
+}
+
+/// The fitted blocks (and their figures) less the loose ones ([`loose::loose`], at
+/// [`refine::RefineParams::max_loose_rel`]), judged by their figures against the survey
+/// and the sensors of the points `labels` gives them.
+fn drop_loose(
+    fitted: Vec<refine::Fitted>,
+    figures: Vec<Option<(f64, f64, usize)>>,
+    labels: &[i32],
+    sensor: &[i32],
+    counts: &std::collections::HashMap<i32, u64>,
+    p: &refine::RefineParams,
+) -> (Vec<refine::Fitted>, Vec<Option<(f64, f64, usize)>>) {
+    let mut mbes: std::collections::HashMap<i32, u64> = std::collections::HashMap::new();
+    for (&l, &s) in labels.iter().zip(sensor) {
+        if l >= 0 && s == 1 {
+            *mbes.entry(l).or_default() += 1;
+        }
+    }
+    let figs: Vec<loose::FitFigures> = fitted
+        .iter()
+        .zip(&figures)
+        .map(|(f, fig)| {
+            let points = counts.get(&f.id).copied().unwrap_or(0);
+            let mbes_share = mbes.get(&f.id).copied().unwrap_or(0) as f64 / points.max(1) as f64;
+            loose::FitFigures { rmse: fig.map_or(f64::NAN, |x| x.1), mbes_share, points }
+        })
+        .collect();
+    let ratio = f64::from(p.mbes_tolerance_m) / f64::from(p.uav_tolerance_m.max(1e-6));
+    let flags = loose::loose(&figs, f64::from(p.max_loose_rel), ratio);
+    let debug = std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some();
+    fitted
+        .into_iter()
+        .zip(figures)
+        .zip(flags.iter().zip(&figs))
+        .filter_map(|((f, fig), (&is_loose, x))| {
+            if is_loose && debug {
+                eprintln!("refine: block {} at {:.2?} dropped as loose: rmse {:.3} m, mbes {:.2}, points {}", f.id, f.fit.winner().position, x.rmse, x.mbes_share, x.points);
+            }
+            (!is_loose).then_some((f, fig))
+        })
+        .unzip()
 }
 
 /// The sensor of most of the points `idx` (ties: UAV before MBES before other).
@@ -455,7 +498,6 @@ pub fn detect(
             *counts.entry(l).or_default() += 1;
         }
     }
-    let ids: std::collections::HashSet<i32> = fitted.iter().map(|f| f.id).collect();
     // With refinement the figures are the final pose's against the whole survey (the
     // segment's or ball's fit scores describe the points it was fitted on).
     let figures: Vec<Option<(f64, f64, usize)>> = {
@@ -471,6 +513,12 @@ pub fn detect(
             })
             .collect()
     };
+    // Loose fits go ([`loose`]); their points are left unassigned.
+    let (fitted, figures) = match &refine_params {
+        Some(p) if p.max_loose_rel.is_finite() => drop_loose(fitted, figures, &labels, &sensor, &counts, p),
+        _ => (fitted, figures),
+    };
+    let ids: std::collections::HashSet<i32> = fitted.iter().map(|f| f.id).collect();
     for (f, fig) in fitted.iter().zip(figures) {
         let mut b = block_of(f.id, &f.fit, scene.origin);
         b.points = counts.get(&f.id).copied().unwrap_or(0);
