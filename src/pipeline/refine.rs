@@ -70,9 +70,7 @@ pub struct RefineParams {
     /// Likewise for MBES points (noisier, growing with depth).
     pub mbes_tolerance_m: f32,
     /// A block whose explained points are more than this share already taken by better
-    /// blocks is a duplicate (0.6 since a block's points are looked for in its bounding
-    /// sphere: development sets, right / false, pool 1,532 / 52 → 1,533 / 52, fresh
-    /// 365 / 12 → 367 / 12, 9101–9107 1,438 / 12 → 1,439 / 12).
+    /// blocks is a duplicate.
     pub duplicate_share: f32,
     /// Blocks keeping fewer points are dropped; segments with fewer unexplained points are
     /// not refitted.
@@ -195,7 +193,7 @@ impl RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.6, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, retype_about_seen: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, rehypothesise_bigger: true, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5, max_penetration: 0.1, penetration_depth_rel: 0.04, beam_start_tolerances: 2.0, resegment_round: Some(1), max_loose_rel: 2.0 }
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, retype_about_seen: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, rehypothesise_bigger: true, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5, max_penetration: 0.1, penetration_depth_rel: 0.04, beam_start_tolerances: 2.0, resegment_round: Some(1), max_loose_rel: 2.0 }
     }
 }
 
