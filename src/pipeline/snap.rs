@@ -31,7 +31,7 @@ pub const SNAP_REACH_M: f32 = 0.3;
 /// too few points are near.
 pub fn snap(survey: &Survey, model: &PoseModel, rotation: DMat3, position: DVec3) -> Option<Snapped> {
     let p = RefineParams::default();
-    let near = survey.within(position.as_vec3(), model.radius + SNAP_REACH_M);
+    let near = survey.within(position.as_vec3(), 0.5 * model.diameter + SNAP_REACH_M);
     if near.len() < p.min_points {
         return None;
     }
