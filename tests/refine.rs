@@ -286,7 +286,10 @@ fn a_big_block_fitted_as_a_small_one_is_refitted_big() {
     }
     eprintln!("(default, bigger fit alone, neither) per seed: {found_right:?}");
     assert!(found_right.len() >= 3);
-    assert!(found_right.iter().all(|r| r.0 && r.1 && !r.2), "per seed (default, bigger fit alone, neither): {found_right:?}");
+    assert!(found_right.iter().all(|r| r.0 && r.1), "per seed (default, bigger fit alone, neither): {found_right:?}");
+    // Without it the TP8 is found on fewer than half the seeds (one of four since a block's
+    // points are looked for in its bounding sphere).
+    assert!(found_right.iter().filter(|r| r.2).count() * 2 < found_right.len(), "per seed (default, bigger fit alone, neither): {found_right:?}");
 }
 
 /// Re-typing starts a bigger type also from the small fit scaled about the points it
