@@ -3,7 +3,7 @@
 //! lies on, and drops a fit sunk into the ground.
 
 use blockscan::catalog::Catalog;
-use blockscan::pipeline::refine::{Fitted, RETYPE_INSIDE_PENALTY, RefineParams, Survey, mutual_penetration, refine, refine_around_settled};
+use blockscan::pipeline::refine::{Fitted, RETYPE_INSIDE_PENALTY, RefineParams, Survey, flatness_scale, mutual_penetration, refine, refine_around_settled};
 use blockscan::pose::simulate::{Placed, SensorSim, random_rotation, simulate};
 use blockscan::pose::model::Side;
 use blockscan::pose::score::Scores;
@@ -220,6 +220,28 @@ fn flattish_fits_on_points_called_ground_are_ground() {
     // A block showing its full thickness is never ground by this test (the foreground
     // share has its own bar, [`RefineParams::min_foreground_share`]).
     assert!(!p.ground_like(2.0 * p.ground_thickness_rel, 66, 100));
+}
+
+/// Flatness is judged against the next smaller type of a block's family: a TP8 fitted to
+/// points is as flat as a TP4 fitted to the same points; a type with no smaller one within
+/// the re-typing size ratio among the candidates, or of another family, keeps its own
+/// diameter, and so does every type with the option off.
+#[test]
+fn flatness_is_judged_against_the_next_smaller_type_of_the_family() {
+    let catalog = shipped_catalog();
+    let built: Vec<PoseModel> = ["TP2", "TP4", "TP8", "DL5"].iter().map(|n| model_of(catalog.get(n).unwrap())).collect();
+    let (tp2, tp4, tp8, dl5) = (&built[0], &built[1], &built[2], &built[3]);
+    let p = RefineParams::default();
+    assert!(p.flatness_by_family);
+    let candidates = [tp4, tp8, dl5];
+    assert_eq!(flatness_scale(&candidates, tp8, &p), tp4.diameter);
+    assert_eq!(flatness_scale(&candidates, tp4, &p), tp4.diameter);
+    assert_eq!(flatness_scale(&candidates, dl5, &p), dl5.diameter);
+    // TP2 is about 1.6 × smaller than TP8: too far to be confused with it.
+    assert_eq!(flatness_scale(&[tp2, tp8], tp8, &p), tp8.diameter);
+    assert_eq!(flatness_scale(&[tp2, tp4, tp8], tp8, &p), tp4.diameter);
+    let own = RefineParams { flatness_by_family: false, ..p };
+    assert_eq!(flatness_scale(&candidates, tp8, &own), tp8.diameter);
 }
 
 /// Re-typing weighs evidence, not counts: on a TP4's soundings, the TP4 at its pose has

@@ -118,7 +118,7 @@ pub struct RefineParams {
     /// A block with more than this share of its surface in observed free space is wrong.
     pub max_free_space: f32,
     /// A block whose explained points lie this close to one plane (RMS distance, × the
-    /// block's diameter) is ground: the seabed or an underlayer fitted by part of a
+    /// block's diameter, see [`Self::flatness_by_family`]) is ground: the seabed or an underlayer fitted by part of a
     /// block's surface (armour units show no large flat face; the thinnest right block
     /// on the held-out scenes was 3.7 % of its diameter, ground fits 1–3 %).
     pub min_thickness_rel: f32,
@@ -164,6 +164,13 @@ pub struct RefineParams {
     /// its surface (RMS) than the survey's well-seen blocks' of its sensors lie from
     /// theirs is a wrong pose and goes ([`crate::pipeline::loose`]); infinite keeps all.
     pub max_loose_rel: f32,
+    /// Flatness ([`Self::min_thickness_rel`], [`Self::ground_thickness_rel`]) is judged
+    /// against the diameter of the next smaller candidate type of the block's family
+    /// ([`flatness_scale`]), not the fitted type's own: the same points are as flat
+    /// whatever type is fitted to them, and a TP8 seen by its top was dropped as ground
+    /// where a TP4 fitted to part of it was kept (MBES pool and fresh set, with a bigger-type
+    /// fit for balls from [`Self::min_points`]: 1,897 / 64 → 1,909 / 62 right / false).
+    pub flatness_by_family: bool,
 }
 
 /// Step of marching a beam through a block, × the block's diameter (the cell of its
@@ -193,7 +200,7 @@ impl RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, retype_about_seen: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, rehypothesise_bigger: true, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5, max_penetration: 0.1, penetration_depth_rel: 0.04, beam_start_tolerances: 2.0, resegment_round: Some(1), max_loose_rel: 2.0 }
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, retype_about_seen: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, rehypothesise_bigger: true, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5, max_penetration: 0.1, penetration_depth_rel: 0.04, beam_start_tolerances: 2.0, resegment_round: Some(1), max_loose_rel: 2.0, flatness_by_family: true }
     }
 }
 
@@ -682,11 +689,23 @@ fn choose(survey: &Survey, models: &[&PoseModel], alternatives: Vec<Fitted>, lab
     let chosen = ranked.into_iter().find(|(k, _, e)| {
         let f = &alternatives[*k];
         models.get(f.model).is_some_and(|m| {
-            !p.ground_like(thickness(e.iter().map(|&(i, _)| survey.points[i as usize])) / m.diameter, called_block(e, foreground), e.len()) && survey.free_space_share(m, f.rotation(), f.position(), p) <= p.max_free_space
+            !p.ground_like(thickness(e.iter().map(|&(i, _)| survey.points[i as usize])) / flatness_scale(models, m, p), called_block(e, foreground), e.len()) && survey.free_space_share(m, f.rotation(), f.position(), p) <= p.max_free_space
         })
     });
     let k = chosen.map_or(0, |c| c.0);
     alternatives.into_iter().nth(k)
+}
+
+/// The length a block's [`thickness`] is divided by for the flatness tests: with
+/// [`RefineParams::flatness_by_family`] the diameter of the next smaller of `models` in
+/// `model`'s family (same symmetry) when it is at most [`RETYPE_SIZE_RATIO`] smaller (the
+/// type a partly seen block of this one is confused with), else `model`'s own diameter.
+pub fn flatness_scale(models: &[&PoseModel], model: &PoseModel, p: &RefineParams) -> f32 {
+    if !p.flatness_by_family {
+        return model.diameter;
+    }
+    let family = models.iter().filter(|o| o.symmetry.rotations.len() == model.symmetry.rotations.len());
+    family.map(|o| o.diameter).filter(|&d| d * RETYPE_SIZE_RATIO >= model.diameter).fold(model.diameter, f32::min)
 }
 
 /// Whether `f`'s type has a bigger one in its family (same symmetry group order, diameter
@@ -723,7 +742,7 @@ fn bigger_fit(survey: &Survey, models: &[&PoseModel], f: &Fitted, alternatives: 
         }
         // A replacement that step 2 would drop as ground would take the block with it.
         let called = called_block(&e, foreground);
-        if p.ground_like(thickness(e.iter().map(|&(i, _)| survey.points[i as usize])) / m.diameter, called, e.len()) || !p.foreground_enough(called, e.len()) {
+        if p.ground_like(thickness(e.iter().map(|&(i, _)| survey.points[i as usize])) / flatness_scale(models, m, p), called, e.len()) || !p.foreground_enough(called, e.len()) {
             continue;
         }
         y.id = f.id;
@@ -736,8 +755,9 @@ fn bigger_fit(survey: &Survey, models: &[&PoseModel], f: &Fitted, alternatives: 
 /// [`RefineParams::rehypothesise_bigger`]: each block not `checked` before, seen mostly by
 /// MBES (more than half the foreground points within 0.8 `reach` of it) and of a type
 /// with a bigger one in its family, gets a fit on the ball of the points within `reach`
-/// that it or no block explains; the fits that replace their block ([`bigger_fit`]), by
-/// block id.
+/// that it or no block explains, when there are [`RefineParams::min_points`] of them
+/// (twice that left out TP8s whose neighbours had taken most of their soundings); the
+/// fits that replace their block ([`bigger_fit`]), by block id.
 #[allow(clippy::too_many_arguments)]
 fn bigger_fits(
     survey: &Survey,
@@ -763,7 +783,7 @@ fn bigger_fits(
             continue;
         }
         let ball: Vec<u32> = survey.within(c, reach).into_iter().filter(|&i| is_foreground(i) && (label(i) < 0 || label(i) == f.id)).collect();
-        if ball.len() >= 2 * p.min_points {
+        if ball.len() >= p.min_points {
             wider.push((f, ball));
         }
     }
@@ -876,7 +896,7 @@ fn assign(
             let j = models.get(f.model).map_or_else(Judged::default, |m| {
                 let (explained, inside) = survey.explained_and_inside(m, f.rotation(), f.position(), p);
                 let free = survey.free_space_share(m, f.rotation(), f.position(), p);
-                let thickness = thickness(explained.iter().map(|&(i, _)| survey.points[i as usize])) / m.diameter;
+                let thickness = thickness(explained.iter().map(|&(i, _)| survey.points[i as usize])) / flatness_scale(models, m, p);
                 Judged { explained, inside, free, thickness }
             });
             (f.id, j)
