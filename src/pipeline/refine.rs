@@ -27,8 +27,8 @@
 //!    In round [`RefineParams::resegment_round`] the network first segments the unexplained
 //!    block points on their own, and each of its instances is fitted like a ball.
 //!
-//! 5. In the round after a block is accepted, a block seen mostly by MBES and typed as the
-//!    smaller of its family also gets a bigger type's fit on a wider ball around it, which
+//! 5. In the round after a block is accepted, a block typed as the smaller of its family
+//!    also gets a bigger type's fit on a wider ball around it, which
 //!    replaces it when the survey says more for it ([`RefineParams::rehypothesise_bigger`]).
 //!
 //! Blocks most of whose points the segmentation calls ground are dropped in step 2 too, and
@@ -89,13 +89,16 @@ pub struct RefineParams {
     /// most points around it (MBES development sets, with the evidence re-type: segmentation
     /// precision +0.7 / +1.1, recall +1.3 / +1.3).
     pub rehypothesise_mbes: bool,
-    /// Around each block seen mostly by MBES whose type has a bigger one in its family, the
+    /// Around each block whose type has a bigger one in its family, the
     /// round of step 4 after the block is accepted also fits a ball of the largest type's
     /// reach of the points the block or no block explains, and a bigger type's fit there
     /// replaces the block when the survey says more for it ([`bigger_fit`]): a big block
     /// seen in part is often fitted as a small one placed wrongly, from which re-typing
     /// cannot reach the right pose (MBES development sets: detection +1.6 / +0.3 and
-    /// +2.7 / +0.9, type accuracy +0.6 and +1.9 %).
+    /// +2.7 / +0.9, type accuracy +0.6 and +1.9 %). Until the eighteenth round only blocks
+    /// seen mostly by MBES had it; at the waterline a TP4 on a TP8 is seen mostly by UAV
+    /// (right / false, --seed 1: MBES pool 1,544 / 48 → 1,546 / 46, dev sets 9101–9107
+    /// 1,439 / 12 → 1,440 / 11, for about 1 s more on a 100,000-point armour region).
     pub rehypothesise_bigger: bool,
     /// Polished blocks may change type ([`retype`]).
     pub retype: bool,
@@ -752,9 +755,8 @@ fn bigger_fit(survey: &Survey, models: &[&PoseModel], f: &Fitted, alternatives: 
     best.map(|b| b.0)
 }
 
-/// [`RefineParams::rehypothesise_bigger`]: each block not `checked` before, seen mostly by
-/// MBES (more than half the foreground points within 0.8 `reach` of it) and of a type
-/// with a bigger one in its family, gets a fit on the ball of the points within `reach`
+/// [`RefineParams::rehypothesise_bigger`]: each block not `checked` before and of a type
+/// with a bigger one in its family gets a fit on the ball of the points within `reach`
 /// that it or no block explains, when there are [`RefineParams::min_points`] of them
 /// (twice that left out TP8s whose neighbours had taken most of their soundings); the
 /// fits that replace their block ([`bigger_fit`]), by block id.
@@ -778,10 +780,6 @@ fn bigger_fits(
             continue;
         }
         let c = f.position().as_vec3();
-        let around: Vec<u32> = survey.within(c, 0.8 * reach).into_iter().filter(|&i| is_foreground(i)).collect();
-        if survey_mbes_count(survey, &around) * 2 <= around.len() {
-            continue;
-        }
         let ball: Vec<u32> = survey.within(c, reach).into_iter().filter(|&i| is_foreground(i) && (label(i) < 0 || label(i) == f.id)).collect();
         if ball.len() >= p.min_points {
             wider.push((f, ball));
@@ -820,11 +818,6 @@ fn penetration(ma: &PoseModel, a: &Fitted, mb: &PoseModel, b: &Fitted, depth_rel
         })
         .count();
     inside as f32 / ma.points.len() as f32
-}
-
-/// How many of the points `idx` are MBES soundings.
-fn survey_mbes_count(survey: &Survey, idx: &[u32]) -> usize {
-    idx.iter().filter(|&&i| survey.is_mbes(i)).count()
 }
 
 /// A bigger type's fit replaces a block only when at most this share of the points it
