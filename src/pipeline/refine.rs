@@ -121,9 +121,10 @@ pub struct RefineParams {
     /// A block with more than this share of its surface in observed free space is wrong.
     pub max_free_space: f32,
     /// A block whose explained points lie this close to one plane (RMS distance, × the
-    /// block's diameter, see [`Self::flatness_by_family`]) is ground: the seabed or an underlayer fitted by part of a
-    /// block's surface (armour units show no large flat face; the thinnest right block
-    /// on the held-out scenes was 3.7 % of its diameter, ground fits 1–3 %).
+    /// block's diameter, see [`Self::flatness_by_family`]) is ground: the seabed or an
+    /// underlayer fitted by part of a block's surface (armour units show no large flat
+    /// face; the thinnest right block on the held-out scenes was 3.7 % of its diameter,
+    /// ground fits 1–3 %).
     pub min_thickness_rel: f32,
     /// A block thinner than this (× its diameter) is ground too when the segmentation
     /// calls fewer than [`Self::ground_foreground_share`] of its explained points block
@@ -839,7 +840,7 @@ struct Judged {
     inside: usize,
     /// Share of the surface in observed free space.
     free: f32,
-    /// [`thickness`] of the explained points, × the block's diameter.
+    /// [`thickness`] of the explained points, × the block's [`flatness_scale`].
     thickness: f32,
 }
 
