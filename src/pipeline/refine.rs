@@ -580,7 +580,7 @@ fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefinePara
         // within RETYPE_SIZE_RATIO): a part of a big block looks like a smaller block of its
         // family, not like another family.
         let ratio = model.diameter / current.diameter.max(1e-6);
-        if k == f.model || model.symmetry.rotations.len() != current.symmetry.rotations.len() || !(1.0 / RETYPE_SIZE_RATIO..=RETYPE_SIZE_RATIO).contains(&ratio) {
+        if k == f.model || !same_family(model, current) || !(1.0 / RETYPE_SIZE_RATIO..=RETYPE_SIZE_RATIO).contains(&ratio) {
             continue;
         }
         // It can only win with more evidence than points within its reach: skip it cheaply
@@ -636,7 +636,7 @@ fn debug_types(survey: &Survey, models: &[&PoseModel], f: &Fitted, before: usize
     let mut line = format!("retype: at ({:.2}, {:.2}, {:.2}) mbes {mbes}/{} was {} now {}", w.x, w.y, w.z, own.len(), models.get(before).map_or("?", |m| m.type_name.as_str()), current.type_name);
     for (k, model) in models.iter().enumerate() {
         let ratio = model.diameter / current.diameter.max(1e-6);
-        if model.symmetry.rotations.len() != current.symmetry.rotations.len() || !(1.0 / 1.6..=1.6).contains(&ratio) {
+        if !same_family(model, current) || !(1.0 / 1.6..=1.6).contains(&ratio) {
             continue;
         }
         let trial = if k == f.model {
@@ -700,6 +700,12 @@ fn choose(survey: &Survey, models: &[&PoseModel], alternatives: Vec<Fitted>, lab
     alternatives.into_iter().nth(k)
 }
 
+/// Whether two types are of one family: the same shape in another size (same symmetry
+/// group order).
+fn same_family(a: &PoseModel, b: &PoseModel) -> bool {
+    a.symmetry.rotations.len() == b.symmetry.rotations.len()
+}
+
 /// The length a block's [`thickness`] is divided by for the flatness tests: with
 /// [`RefineParams::flatness_by_family`] the diameter of the next smaller of `models` in
 /// `model`'s family (same symmetry) when it is at most [`RETYPE_SIZE_RATIO`] smaller (the
@@ -708,14 +714,14 @@ pub fn flatness_scale(models: &[&PoseModel], model: &PoseModel, p: &RefineParams
     if !p.flatness_by_family {
         return model.diameter;
     }
-    let family = models.iter().filter(|o| o.symmetry.rotations.len() == model.symmetry.rotations.len());
+    let family = models.iter().filter(|o| same_family(o, model));
     family.map(|o| o.diameter).filter(|&d| d * RETYPE_SIZE_RATIO >= model.diameter).fold(model.diameter, f32::min)
 }
 
 /// Whether `f`'s type has a bigger one in its family (same symmetry group order, diameter
 /// more than 1.1 × as large): a block seen in part by MBES is often fitted as a smaller one.
 fn has_bigger_type(models: &[&PoseModel], f: &Fitted) -> bool {
-    models.get(f.model).is_some_and(|m| models.iter().any(|o| o.symmetry.rotations.len() == m.symmetry.rotations.len() && o.diameter > 1.1 * m.diameter))
+    models.get(f.model).is_some_and(|m| models.iter().any(|o| same_family(o, m) && o.diameter > 1.1 * m.diameter))
 }
 
 /// The fit of a bigger type that replaces block `f` ([`RefineParams::rehypothesise_bigger`]):
@@ -734,7 +740,7 @@ fn bigger_fit(survey: &Survey, models: &[&PoseModel], f: &Fitted, alternatives: 
     let mut bar = survey.evidence(&own, own_inside, p);
     for mut y in alternatives {
         let Some(m) = models.get(y.model) else { continue };
-        if m.symmetry.rotations.len() != current.symmetry.rotations.len() || m.diameter <= 1.1 * current.diameter {
+        if !same_family(m, current) || m.diameter <= 1.1 * current.diameter {
             continue;
         }
         polish(survey, m, &mut y, p, POLISH);
