@@ -482,3 +482,29 @@ fn a_missed_block_is_added_at_the_point_under_the_cursor_and_sessions_reopen() {
     h2.command(Command::Undo).unwrap();
     assert_eq!(h2.app().session.plan.blocks.len(), 30);
 }
+
+#[test]
+fn blocks_whose_legs_interlock_beyond_half_their_diameters_are_flagged_as_overlapping() {
+    // A tetrapod's tips lie farther from its centre than half its diameter (1.08 × for the
+    // shipped types): two blocks can run into each other from farther apart than the sum of
+    // their half diameters.
+    let mut h = sample_app();
+    let app = h.app();
+    let a = app.session.plan.blocks[0].clone();
+    let catalog = app.session.catalog.clone().expect("the sample's catalog");
+    let t = catalog.get(&a.type_name).expect("the block's type");
+    let tip = t.mesh.vertices.iter().copied().max_by(|p, q| p.length().total_cmp(&q.length())).expect("mesh vertices").as_dvec3();
+    let u = (a.rotation_matrix() * tip).normalize();
+    // B: A turned half a turn about an axis across that leg (so one of its legs points back
+    // at A), placed 1.05 diameters away along it.
+    let across = u.any_orthonormal_vector();
+    let turned = glam::DMat3::from_axis_angle(across, std::f64::consts::PI) * a.rotation_matrix();
+    let distance = 1.05 * t.diameter;
+    assert!(distance > t.diameter && distance < 2.0 * t.mesh.radius());
+    let id = app.session.plan.blocks.iter().map(|b| b.id).max().unwrap_or(0) + 1;
+    let b = blockscan::plan::Block::new(id, a.type_name.clone(), a.position_vec() + u * distance, turned);
+    app.session.plan.blocks.push(b);
+    let checks = blockscan::app::panels::block_checks(app);
+    let flags = checks.get(&id).cloned().unwrap_or_default();
+    assert!(flags.contains(&format!("overlaps {}", a.id)), "block {id}: {flags:?}");
+}

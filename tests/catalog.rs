@@ -301,3 +301,14 @@ fn binary_stl(m: &TriMesh) -> Vec<u8> {
     }
     out
 }
+
+#[test]
+fn a_tetrapods_bounding_radius_exceeds_half_its_diameter() {
+    // Four legs along tetrahedral directions: two tips are closer to each other than twice
+    // their distance from the centre (sqrt(8/3) ≈ 1.63 tip radii for points; the rounded
+    // tips of the shipped mesh give about 1.85).
+    let catalog = Catalog::load(&shipped()).unwrap();
+    let t = catalog.blocks.iter().find(|b| b.family == "tetrapod").expect("a tetrapod in the shipped catalog");
+    let ratio = t.mesh.radius() / (0.5 * t.diameter);
+    assert!(ratio > 1.05 && ratio < 1.25, "{}: radius {:.3} m, diameter {:.3} m", t.name, t.mesh.radius(), t.diameter);
+}

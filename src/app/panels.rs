@@ -83,13 +83,17 @@ pub fn block_checks(app: &App) -> std::collections::HashMap<u32, String> {
     let s = &app.session;
     let diameter = |b: &Block| s.catalog.as_ref().and_then(|c| c.get(&b.type_name)).map_or(1.0, |t| t.diameter);
     let mut solids = std::collections::HashMap::new();
+    // Bounding spheres about the model origins: blocks farther apart cannot overlap.
+    let mut radii = std::collections::HashMap::new();
     if let Some(c) = &s.catalog {
         for t in &c.blocks {
+            radii.insert(t.name.as_str(), t.mesh.radius());
             if let Some(m) = solid(&t.mesh.vertices, &t.mesh.triangles) {
                 solids.insert(t.name.as_str(), (t, m));
             }
         }
     }
+    let radius = |b: &Block| radii.get(b.type_name.as_str()).copied().unwrap_or(0.5);
     let mut out = std::collections::HashMap::new();
     for (i, a) in s.plan.blocks.iter().enumerate() {
         let mut flags = Vec::new();
@@ -106,7 +110,7 @@ pub fn block_checks(app: &App) -> std::collections::HashMap<u32, String> {
             let d = a.position_vec().distance(b.position_vec());
             if d < diameter(a).min(diameter(b)) / 3.0 {
                 flags.push(format!("near {}", b.id));
-            } else if d < 0.5 * (diameter(a) + diameter(b))
+            } else if d < radius(a) + radius(b)
                 && let (Some((ta, _)), Some((_, mb))) = (solids.get(a.type_name.as_str()), solids.get(b.type_name.as_str()))
             {
                 // A's samples into B's frame: R_bᵀ (R_a p + t_a − t_b), relative positions in f64.

@@ -37,6 +37,8 @@ pub struct SensorSim {
 /// The visible points of the placed blocks with the index of the block each came from.
 pub fn simulate(blocks: &[Placed<'_>], sensor: &SensorSim, seed: u64) -> Result<(Vec<Vec3>, Vec<i32>), PoseError> {
     let surfaces = blocks.iter().map(|b| MeshSurface::new(b.block)).collect::<Result<Vec<_>, _>>()?;
+    // Bounding spheres about the model origins, for the occlusion test's quick rejection.
+    let radii: Vec<f64> = blocks.iter().map(|b| b.block.mesh.radius() + 0.01).collect();
     let view = sensor.view.normalize_or(DVec3::Z);
     let noise = Normal::new(0.0, sensor.noise_m.max(0.0)).map_err(|e| PoseError::InvalidParams { message: e.to_string() })?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -51,8 +53,7 @@ pub fn simulate(blocks: &[Placed<'_>], sensor: &SensorSim, seed: u64) -> Result<
             }
             let w = b.rotation * s.as_dvec3() + b.position;
             let origin = w + nw * 1e-3;
-            let occluded = blocks.iter().zip(&surfaces).any(|(o, surface)| {
-                let radius = 0.5 * o.block.diameter + 0.01;
+            let occluded = blocks.iter().zip(&surfaces).zip(&radii).any(|((o, surface), &radius)| {
                 // Skip blocks the ray cannot reach (sphere test).
                 let rel = o.position - origin;
                 let along = rel.dot(view);

@@ -179,6 +179,14 @@ impl TriMesh {
         self.bounds().map_or(0.0, |(lo, hi)| f64::from(hi.z - lo.z))
     }
 
+    /// Largest distance of a vertex from the model origin (m): the radius of the bounding
+    /// sphere about the origin. Larger than half the [`Self::diameter`] where the origin
+    /// is not the centre of the smallest enclosing sphere (the shipped tetrapods' tips lie
+    /// 1.08 × half their diameter from their centre).
+    pub fn radius(&self) -> f64 {
+        self.vertices.iter().map(|v| f64::from(v.length())).fold(0.0, f64::max)
+    }
+
     /// Diameter in metres: the largest distance between two vertices. Exact, by a
     /// branch-and-bound search around the vertex mean: block meshes (tips, corners) prune
     /// to a small fraction of the pairs; a sphere-like mesh degrades to all n² pairs.
