@@ -31,7 +31,7 @@ pub(super) struct Judged {
 
 /// [`Survey::evidence`] of the block's explained points that no accepted block explains
 /// (`taken`), less the penalty of the points inside it: what accepting it adds.
-pub(super) fn untaken_evidence(survey: &Survey, j: &Judged, taken: &[bool], p: &RefineParams) -> f32 {
+fn untaken_evidence(survey: &Survey, j: &Judged, taken: &[bool], p: &RefineParams) -> f32 {
     survey.evidence(j.explained.iter().filter(|(i, _)| !taken.get(*i as usize).copied().unwrap_or(false)), j.inside, p)
 }
 

@@ -11,7 +11,7 @@ use super::survey::Survey;
 
 /// Whether `f`'s type has a bigger one in its family (same symmetry group order, diameter
 /// more than 1.1 × as large): a block seen in part by MBES is often fitted as a smaller one.
-pub(super) fn has_bigger_type(models: &[&PoseModel], f: &Fitted) -> bool {
+fn has_bigger_type(models: &[&PoseModel], f: &Fitted) -> bool {
     models.get(f.model).is_some_and(|m| models.iter().any(|o| same_family(o, m) && o.diameter > 1.1 * m.diameter))
 }
 

@@ -10,7 +10,7 @@ use super::polish::{POLISH, TRIAL, polish};
 use super::survey::Survey;
 
 /// The block as type `k` (`model`), at the block's pose: the start of a re-type trial.
-pub(super) fn as_type(f: &Fitted, k: usize, model: &PoseModel) -> Fitted {
+fn as_type(f: &Fitted, k: usize, model: &PoseModel) -> Fitted {
     let mut trial = f.clone();
     let winner = f.fit.winner().clone();
     let slot = match trial.fit.fits.iter().position(|t| t.type_name == model.type_name) {
@@ -31,7 +31,7 @@ pub(super) fn as_type(f: &Fitted, k: usize, model: &PoseModel) -> Fitted {
 
 /// `f` with its position scaled by `ratio` about `anchor` (its rotation kept): where a
 /// type `ratio` times as large puts the surface seen around `anchor` where it was.
-pub(super) fn scaled_about(mut f: Fitted, anchor: DVec3, ratio: f32) -> Fitted {
+fn scaled_about(mut f: Fitted, anchor: DVec3, ratio: f32) -> Fitted {
     let w = f.fit.best.min(f.fit.fits.len().saturating_sub(1));
     if let Some(t) = f.fit.fits.get_mut(w) {
         t.position = anchor + (t.position - anchor) * f64::from(ratio);

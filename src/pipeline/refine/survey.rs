@@ -27,7 +27,7 @@ pub struct Survey<'a> {
 /// Plan cell of the observed top surface (m).
 pub const TOP_CELL_M: f32 = 0.1;
 
-pub(super) fn top_cell(p: Vec3) -> (i32, i32) {
+fn top_cell(p: Vec3) -> (i32, i32) {
     ((p.x / TOP_CELL_M).floor() as i32, (p.y / TOP_CELL_M).floor() as i32)
 }
 
@@ -56,7 +56,7 @@ impl<'a> Survey<'a> {
     /// Whether a beam (model frame: from the point at `x` along the unit `beam` to the
     /// sensor `length` away) runs through the solid, deeper than `tol`, between `start` from
     /// the point and where it leaves the model's bounding sphere; sampled every `step`.
-    pub(super) fn beam_crosses(model: &PoseModel, x: Vec3, beam: Vec3, length: f32, tol: f32, start: f32, step: f32) -> bool {
+    fn beam_crosses(model: &PoseModel, x: Vec3, beam: Vec3, length: f32, tol: f32, start: f32, step: f32) -> bool {
         let radius = model.radius;
         // |x + t·beam|² = radius², beam of unit length.
         let b = x.dot(beam);
