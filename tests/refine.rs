@@ -3,7 +3,7 @@
 //! lies on, and drops a fit sunk into the ground.
 
 use blockscan::catalog::Catalog;
-use blockscan::pipeline::refine::{Fitted, RETYPE_INSIDE_PENALTY, RefineParams, Survey, flatness_scale, mutual_penetration, refine, refine_around_settled};
+use blockscan::pipeline::refine::{Fitted, RETYPE_INSIDE_PENALTY, RefineParams, Survey, flatness_scale, half_turns, mutual_penetration, refine, refine_around_settled};
 use blockscan::pose::simulate::{Placed, SensorSim, random_rotation, simulate};
 use blockscan::pose::model::Side;
 use blockscan::pose::score::Scores;
@@ -395,6 +395,66 @@ fn of_two_blocks_that_run_into_each_other_the_better_one_stays() {
     // Without the test both stay; with it, the one accepted second is dropped.
     assert_eq!(kept(&RefineParams { max_penetration: 1.0, ..RefineParams::default() }), 2);
     assert_eq!(kept(&RefineParams::default()), 1);
+}
+
+/// A TP4 seen from above on its upward leg alone fits as well turned 60° about that leg,
+/// its hidden legs swung into the gaps ([`half_turns`]). Where a turned leg runs into a
+/// well-seen neighbour, refinement turns the block back ([`RefineParams::untangle`]);
+/// without it the wrong turn stays.
+#[test]
+fn a_block_seen_on_one_leg_is_turned_out_of_its_neighbour() {
+    let catalog = shipped_catalog();
+    let tp4 = catalog.get("TP4").unwrap();
+    let model = model_of(tp4);
+    let models = [&model];
+    let p = RefineParams::default();
+    // B stands on three legs, one up (the model's z axis); its wrong pose is the half turn
+    // that keeps that leg.
+    let (rb, pb) = (DMat3::IDENTITY, DVec3::new(0.0, 0.0, 1.0));
+    let turn = half_turns(&model.symmetry).into_iter().find(|h| (*h * DVec3::Z).distance(DVec3::Z) < 1e-9).unwrap();
+    let wrong = rb * turn;
+    assert!(model.symmetry.rotation_distance_deg(rb, wrong) > 50.0);
+    let as_fitted = |id: i32, r: DMat3, at: DVec3| {
+        let own = [TypeFit { type_name: "TP4".into(), rotation: r, position: at, scores: Scores { fitness: 0.9, ..Scores::default() }, votes: 0 }];
+        Fitted { id, model: 0, fit: SegmentFit { best: 0, fits: own.to_vec(), points: 0, times: Default::default() } }
+    };
+    // A, beside B along one of the wrong pose's lower legs: clear of B, but entered by the
+    // wrong pose's leg (less than step 2 refuses).
+    let leg = wrong * DVec3::new((8.0f64 / 9.0).sqrt(), 0.0, -1.0 / 3.0);
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut found = None;
+    'search: for _ in 0..20 {
+        let ra = random_rotation(&mut rng);
+        for k in 0..40 {
+            let pa = pb + leg * (0.8 + 0.02 * f64::from(k)) * tp4.diameter;
+            let a = as_fitted(1, ra, pa);
+            let (right, turned) = (mutual_penetration(&models, &a, &as_fitted(2, rb, pb), 0.0), mutual_penetration(&models, &a, &as_fitted(2, wrong, pb), p.penetration_depth_rel));
+            if right == 0.0 && (0.03..0.08).contains(&turned) {
+                found = Some((ra, pa));
+                break 'search;
+            }
+        }
+    }
+    let (ra, pa) = found.expect("a neighbour clear of the block that its wrong pose enters");
+    // MBES from above: A, less its surface around where the wrong pose's leg would enter
+    // it (hidden there under other blocks, as in a pile: no sounding tells the poses
+    // apart), and B only on its upward leg, more than 0.4 m above its centre.
+    let (mut points, _) = simulate(&[Placed { block: tp4, rotation: ra, position: pa }], &SPARSE_MBES, 21).unwrap();
+    points.retain(|q| model.surface.side((wrong.transpose() * (q.as_dvec3() - pb)).as_vec3(), 0.3) == Side::Outside);
+    let (top, _) = simulate(&[Placed { block: tp4, rotation: rb, position: pb }], &SPARSE_MBES, 22).unwrap();
+    points.extend(top.into_iter().filter(|q| q.z > pb.z as f32 + 0.4));
+    let sensor = vec![1; points.len()];
+    let survey = Survey::new(&points, &sensor).unwrap();
+    let none = |_: &[u32], _: i32| Vec::new();
+    let blocks = vec![as_fitted(1, ra, pa), as_fitted(2, wrong, pb)];
+    let b_after = |p: &RefineParams| {
+        let (found, _) = refine(&survey, &models, blocks.clone(), &vec![0; points.len()], &vec![true; points.len()], p, &none);
+        let b = found.iter().find(|f| f.id == 2).expect("block B kept");
+        model.symmetry.rotation_distance_deg(b.fit.winner().rotation, rb)
+    };
+    let (with, without) = (b_after(&p), b_after(&RefineParams { untangle: false, ..p }));
+    assert!(with < 5.0, "turned back to within {with:.1}° (without: {without:.1}°)");
+    assert!(without > 40.0, "the wrong turn stays without it ({without:.1}°)");
 }
 
 /// Beams: a block floating just over a seabed seen from a transducer above stands in the

@@ -46,6 +46,7 @@ mod penetration;
 mod polish;
 mod retype;
 mod survey;
+mod turn;
 
 pub use bigger::BIGGER_MAX_OTHERS_SHARE;
 pub use calibrate::{REFERENCE_SIGMA_M, calibrate};
@@ -56,6 +57,7 @@ pub use penetration::mutual_penetration;
 pub use polish::POLISH_POINTS;
 pub use retype::{RETYPE_GAIN, RETYPE_INSIDE_PENALTY, RETYPE_SIZE_RATIO};
 pub use survey::{Survey, TOP_CELL_M};
+pub use turn::{UNTANGLE_MARGIN, UNTANGLE_TIE, half_turns};
 
 use crate::pose::{PoseModel, SegmentFit};
 use assign::assign;
@@ -248,6 +250,9 @@ pub fn refine_around_settled(
         }
         blocks.extend(extra);
         (blocks, labels) = assign(survey, models, blocks, &mut polished, &mut judged, &mut seeds, &foreground, p);
+    }
+    if p.untangle {
+        turn::untangle(survey, models, &mut blocks, p);
     }
     (blocks, labels)
 }

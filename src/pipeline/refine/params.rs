@@ -38,6 +38,10 @@ pub struct RefineParams {
     /// (right / false, --seed 1: MBES pool 1,544 / 48 → 1,546 / 46, dev sets 9101–9107
     /// 1,439 / 12 → 1,440 / 11, for about 1 s more on a 100,000-point armour region).
     pub rehypothesise_bigger: bool,
+    /// After the last round, a block seen mostly by MBES is turned half a step about a
+    /// symmetry axis of its type where that explains its points as well and runs clearly
+    /// less into the other blocks ([`untangle`](super::turn::untangle)).
+    pub untangle: bool,
     /// Polished blocks may change type ([`retype`](super::retype::retype)).
     pub retype: bool,
     /// … each candidate type tried also from the block's pose scaled about the centroid of
@@ -142,7 +146,7 @@ impl RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, retype_about_seen: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, rehypothesise_bigger: true, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5, max_penetration: 0.1, penetration_depth_rel: 0.04, beam_start_tolerances: 2.0, resegment_round: Some(1), max_loose_rel: 2.0, flatness_by_family: true }
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, retype_about_seen: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, rehypothesise_bigger: true, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5, max_penetration: 0.1, penetration_depth_rel: 0.04, beam_start_tolerances: 2.0, resegment_round: Some(1), max_loose_rel: 2.0, flatness_by_family: true, untangle: true }
     }
 }
 
