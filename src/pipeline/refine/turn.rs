@@ -5,6 +5,7 @@ use crate::geom::rotation::rotation_about;
 use crate::geom::symmetry::SymmetryGroup;
 use crate::pose::PoseModel;
 use glam::DMat3;
+use rayon::prelude::*;
 use std::f64::consts::PI;
 use super::Fitted;
 use super::penetration::mutual_penetration;
@@ -33,31 +34,20 @@ pub(super) fn untangle(survey: &Survey, models: &[&PoseModel], blocks: &mut [Fit
     let entering = |blocks: &[Fitted], k: usize, f: &Fitted| -> f32 {
         blocks.iter().enumerate().filter(|&(j, _)| j != k).map(|(_, b)| mutual_penetration(models, f, b, p.penetration_depth_rel)).sum()
     };
-    for k in 0..blocks.len() {
-        let f = blocks[k].clone();
-        let Some(model) = models.get(f.model) else { continue };
-        let (own, own_inside) = survey.explained_and_inside(model, f.rotation(), f.position(), p);
-        let mbes = own.iter().filter(|(i, _)| survey.is_mbes(*i)).count();
-        if mbes * 2 <= own.len() {
+    // The turns that explain a block's points as well (its own points only: in parallel).
+    let ties: Vec<Vec<Fitted>> = blocks.par_iter().map(|f| tied_turns(survey, models, f, p)).collect();
+    // Which turn frees the neighbours: in block order, each decision seeing the earlier ones.
+    for (k, turns) in ties.into_iter().enumerate() {
+        if turns.is_empty() {
             continue;
         }
-        let own_evidence = survey.evidence(&own, own_inside, p);
-        let own_entering = entering(blocks, k, &f);
+        let own_entering = entering(blocks, k, &blocks[k]);
         let mut best: Option<(Fitted, f32)> = None;
-        for h in half_turns(&model.symmetry) {
-            let mut turned = f.clone();
-            let w = turned.fit.best.min(turned.fit.fits.len().saturating_sub(1));
-            let Some(t) = turned.fit.fits.get_mut(w) else { continue };
-            t.rotation = model.symmetry.canonical(t.rotation * h);
-            let (explained, inside) = survey.explained_and_inside(model, turned.rotation(), turned.position(), p);
-            let evidence = survey.evidence(&explained, inside, p);
-            if evidence < UNTANGLE_TIE * own_evidence || !p.inside_allowed(inside, explained.len()) {
-                continue;
-            }
+        for turned in turns {
             let e = entering(blocks, k, &turned);
             if debug {
-                let w = f.position();
-                eprintln!("untangle: block {} at ({:.2}, {:.2}, {:.2}) evidence {own_evidence:.1} entering {own_entering:.3} | turned evidence {evidence:.1} inside {inside} entering {e:.3} rot {:?}", f.id, w.x, w.y, w.z, turned.rotation().to_cols_array());
+                let (w, r) = (blocks[k].position(), turned.rotation());
+                eprintln!("untangle: block {} at ({:.2}, {:.2}, {:.2}) entering {own_entering:.3} | turned entering {e:.3} rot {:?}", blocks[k].id, w.x, w.y, w.z, r.to_cols_array());
             }
             let clearly_less = e + UNTANGLE_MARGIN < own_entering && e <= 0.5 * own_entering;
             if clearly_less && best.as_ref().is_none_or(|b| e < b.1) {
@@ -68,6 +58,30 @@ pub(super) fn untangle(survey: &Survey, models: &[&PoseModel], blocks: &mut [Fit
             blocks[k] = turned;
         }
     }
+}
+
+/// The [`half_turns`] of a block seen mostly by MBES that explain its points as well:
+/// evidence at least [`UNTANGLE_TIE`] × its own, no more observed surface inside than allowed.
+fn tied_turns(survey: &Survey, models: &[&PoseModel], f: &Fitted, p: &RefineParams) -> Vec<Fitted> {
+    let Some(model) = models.get(f.model) else { return Vec::new() };
+    let (own, own_inside) = survey.explained_and_inside(model, f.rotation(), f.position(), p);
+    let mbes = own.iter().filter(|(i, _)| survey.is_mbes(*i)).count();
+    if mbes * 2 <= own.len() {
+        return Vec::new();
+    }
+    let own_evidence = survey.evidence(&own, own_inside, p);
+    let mut out = Vec::new();
+    for h in half_turns(&model.symmetry) {
+        let mut turned = f.clone();
+        let w = turned.fit.best.min(turned.fit.fits.len().saturating_sub(1));
+        let Some(t) = turned.fit.fits.get_mut(w) else { continue };
+        t.rotation = model.symmetry.canonical(t.rotation * h);
+        let (explained, inside) = survey.explained_and_inside(model, turned.rotation(), turned.position(), p);
+        if survey.evidence(&explained, inside, p) >= UNTANGLE_TIE * own_evidence && p.inside_allowed(inside, explained.len()) {
+            out.push(turned);
+        }
+    }
+    out
 }
 
 /// A turned block explains its points as well when its evidence is at least this share of the block's.
