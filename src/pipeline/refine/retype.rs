@@ -56,8 +56,7 @@ pub(super) fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: 
     let (own, own_inside) = survey.explained_and_inside(current, f.rotation(), f.position(), p);
     // Only blocks seen mostly by MBES: UAV blocks' types were right on the held-out scenes
     // (type accuracy 99–100 %), and each trial costs a polish.
-    let mbes = own.iter().filter(|(i, _)| survey.is_mbes(*i)).count();
-    if mbes * 2 <= own.len() {
+    if !survey.mostly_mbes(&own) {
         return;
     }
     let mut best: Option<(Fitted, f32)> = None;

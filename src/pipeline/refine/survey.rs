@@ -108,6 +108,11 @@ impl<'a> Survey<'a> {
         self.sensor.get(i as usize) == Some(&1)
     }
 
+    /// Whether most of a posed block's `explained` points are MBES soundings.
+    pub(super) fn mostly_mbes(&self, explained: &[(u32, f32)]) -> bool {
+        explained.iter().filter(|(i, _)| self.is_mbes(*i)).count() * 2 > explained.len()
+    }
+
     pub(super) fn tolerance(&self, i: usize, p: &RefineParams) -> f32 {
         if self.sensor.get(i) == Some(&1) { p.mbes_tolerance_m } else { p.uav_tolerance_m }
     }

@@ -65,8 +65,7 @@ pub(super) fn untangle(survey: &Survey, models: &[&PoseModel], blocks: &mut [Fit
 fn tied_turns(survey: &Survey, models: &[&PoseModel], f: &Fitted, p: &RefineParams) -> Vec<Fitted> {
     let Some(model) = models.get(f.model) else { return Vec::new() };
     let (own, own_inside) = survey.explained_and_inside(model, f.rotation(), f.position(), p);
-    let mbes = own.iter().filter(|(i, _)| survey.is_mbes(*i)).count();
-    if mbes * 2 <= own.len() {
+    if !survey.mostly_mbes(&own) {
         return Vec::new();
     }
     let own_evidence = survey.evidence(&own, own_inside, p);
