@@ -29,10 +29,14 @@ fn model_of(block: &blockscan::catalog::BlockType) -> PoseModel {
 
 /// Refinement's `refit`: PPF + ICP on the given survey points, the winner's model index
 /// looked up by type.
-fn refit_on<'a>(points: &'a [Vec3], models: &'a [&'a PoseModel], params: &'a FitParams) -> impl Fn(&[u32], i32) -> Vec<Fitted> + Sync + 'a {
-    move |idx: &[u32], id: i32| {
+fn refit_on<'a>(points: &'a [Vec3], models: &'a [&'a PoseModel], params: &'a FitParams) -> impl Fn(&[u32], i32, Option<&[usize]>) -> Vec<Fitted> + Sync + 'a {
+    move |idx: &[u32], id: i32, types: Option<&[usize]>| {
         let pts: Vec<Vec3> = idx.iter().map(|&i| points[i as usize]).collect();
-        let fit = fit_segment(&pts, None, models, params, id as u64).ok();
+        let chosen: Vec<&PoseModel> = match types {
+            Some(k) => k.iter().map(|&k| models[k]).collect(),
+            None => models.to_vec(),
+        };
+        let fit = fit_segment(&pts, None, &chosen, params, id as u64).ok();
         fit.map(|fit| Fitted { id, model: models.iter().position(|m| m.type_name == fit.winner().type_name).unwrap_or(0), fit }).into_iter().collect()
     }
 }
@@ -161,8 +165,8 @@ fn the_survey_picks_among_a_balls_alternatives() {
         let pts: Vec<Vec3> = idx.iter().map(|&i| points[i as usize]).collect();
         fit_segment(&pts, None, &models, &params, id as u64).ok().map(|fit| Fitted { id, model: 0, fit })
     };
-    let wrong_then_right = |idx: &[u32], id: i32| -> Vec<Fitted> { fit_ball(idx, id).map(|right| vec![shifted(&right), right]).unwrap_or_default() };
-    let wrong_only = |idx: &[u32], id: i32| -> Vec<Fitted> { fit_ball(idx, id).map(|right| vec![shifted(&right)]).unwrap_or_default() };
+    let wrong_then_right = |idx: &[u32], id: i32, _: Option<&[usize]>| -> Vec<Fitted> { fit_ball(idx, id).map(|right| vec![shifted(&right), right]).unwrap_or_default() };
+    let wrong_only = |idx: &[u32], id: i32, _: Option<&[usize]>| -> Vec<Fitted> { fit_ball(idx, id).map(|right| vec![shifted(&right)]).unwrap_or_default() };
     let (found, _) = refine(&survey, &models, blocks.clone(), &segments, &foreground, &RefineParams::default(), &wrong_then_right);
     assert_eq!(found.len(), 4, "blocks found: {:?}", found.iter().map(|f| f.fit.winner().position).collect::<Vec<_>>());
     // Offered only the wrong pose, refinement keeps what it can explain: block 0 alone.
@@ -390,7 +394,7 @@ fn of_two_blocks_that_run_into_each_other_the_better_one_stays() {
     }
     let sensor = vec![0; points.len()];
     let survey = Survey::new(&points, &sensor).unwrap();
-    let none = |_: &[u32], _: i32| Vec::new();
+    let none = |_: &[u32], _: i32, _: Option<&[usize]>| Vec::new();
     let kept = |p: &RefineParams| refine(&survey, &models, vec![a.clone(), into.clone()], &vec![0; points.len()], &vec![true; points.len()], p, &none).0.len();
     // Without the test both stay; with it, the one accepted second is dropped.
     assert_eq!(kept(&RefineParams { max_penetration: 1.0, ..RefineParams::default() }), 2);
@@ -445,7 +449,7 @@ fn a_block_seen_on_one_leg_is_turned_out_of_its_neighbour() {
     points.extend(top.into_iter().filter(|q| q.z > pb.z as f32 + 0.4));
     let sensor = vec![1; points.len()];
     let survey = Survey::new(&points, &sensor).unwrap();
-    let none = |_: &[u32], _: i32| Vec::new();
+    let none = |_: &[u32], _: i32, _: Option<&[usize]>| Vec::new();
     let blocks = vec![as_fitted(1, ra, pa), as_fitted(2, wrong, pb)];
     let b_after = |p: &RefineParams| {
         let (found, _) = refine(&survey, &models, blocks.clone(), &vec![0; points.len()], &vec![true; points.len()], p, &none);

@@ -420,7 +420,7 @@ pub fn detect(
         let result = match (&refine_params, &survey) {
             (Some(params), Some(survey)) => {
                 progress(Stage::Refine, share(0.0));
-                let refit = |idx: &[u32], id: i32| -> Vec<refine::Fitted> {
+                let refit = |idx: &[u32], id: i32, types: Option<&[usize]>| -> Vec<refine::Fitted> {
                     // UAV parameters even for MBES balls: the MBES noise level (a wider trimming and
                     // inlier distance) lost blocks on the held-out scenes (armour 100: recall
                     // 87.5 → 85.1 % at IoU 0.5).
@@ -429,7 +429,11 @@ pub fn detect(
                     fp.model = model_params;
                     let seed = seed ^ (id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
                     let (pts, normals) = normals_of(idx);
-                    let Ok(mut alternatives) = crate::pose::fit_segment_alternatives(&pts, Some(&normals), &candidates, &fp, seed, ball_alternatives) else { return Vec::new() };
+                    let chosen: Vec<&crate::pose::PoseModel> = match types {
+                        Some(k) => k.iter().filter_map(|&k| candidates.get(k).copied()).collect(),
+                        None => candidates.clone(),
+                    };
+                    let Ok(mut alternatives) = crate::pose::fit_segment_alternatives(&pts, Some(&normals), &chosen, &fp, seed, ball_alternatives) else { return Vec::new() };
                     // The fit's own choice (the type that scores best, its best pose) first.
                     if let Some(own) = alternatives.first().and_then(|a| crate::pose::classify::best_type(&a.fits))
                         && let Some(k) = alternatives.iter().position(|a| a.best == own)

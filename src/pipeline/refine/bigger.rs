@@ -3,16 +3,39 @@
 use crate::pose::PoseModel;
 use rayon::prelude::*;
 use super::assign::called_block;
-use super::Fitted;
+use super::{Fitted, Refit};
 use super::flatness::{flatness_scale, same_family, thickness};
 use super::params::RefineParams;
 use super::polish::{POLISH, polish};
 use super::survey::Survey;
 
+/// `y` (fitted on the bigger types only) given `f`'s fits of the types it lacks, in model
+/// order, so that the plan's per-type scores still cover every candidate.
+fn with_other_types(y: &mut Fitted, f: &Fitted, models: &[&PoseModel]) {
+    let winner = y.fit.winner().type_name.clone();
+    let mut fits = Vec::with_capacity(models.len());
+    for m in models {
+        let of = |fits: &[crate::pose::TypeFit]| fits.iter().find(|t| t.type_name == m.type_name).cloned();
+        if let Some(t) = of(&y.fit.fits).or_else(|| of(&f.fit.fits)) {
+            fits.push(t);
+        }
+    }
+    if let Some(best) = fits.iter().position(|t| t.type_name == winner) {
+        y.fit.fits = fits;
+        y.fit.best = best;
+    }
+}
+
 /// Whether `f`'s type has a bigger one in its family (same symmetry group order, diameter
 /// more than 1.1 × as large): a block seen in part by MBES is often fitted as a smaller one.
 fn has_bigger_type(models: &[&PoseModel], f: &Fitted) -> bool {
-    models.get(f.model).is_some_and(|m| models.iter().any(|o| same_family(o, m) && o.diameter > 1.1 * m.diameter))
+    !bigger_types(models, f).is_empty()
+}
+
+/// The models (indices) of `f`'s family bigger than its type: diameter more than 1.1 × as large.
+fn bigger_types(models: &[&PoseModel], f: &Fitted) -> Vec<usize> {
+    let Some(m) = models.get(f.model) else { return Vec::new() };
+    (0..models.len()).filter(|&k| same_family(models[k], m) && models[k].diameter > 1.1 * m.diameter).collect()
 }
 
 /// The fit of a bigger type that replaces block `f` ([`RefineParams::rehypothesise_bigger`]):
@@ -47,6 +70,7 @@ pub(super) fn bigger_fit(survey: &Survey, models: &[&PoseModel], f: &Fitted, alt
             continue;
         }
         y.id = f.id;
+        with_other_types(&mut y, f, models);
         bar = evidence;
         best = Some((y, evidence));
     }
@@ -68,7 +92,7 @@ pub(super) fn bigger_fits(
     foreground: &[bool],
     reach: f32,
     p: &RefineParams,
-    refit: &(dyn Fn(&[u32], i32) -> Vec<Fitted> + Sync),
+    refit: &Refit,
 ) -> Vec<(i32, Fitted)> {
     let is_foreground = |i: u32| foreground.get(i as usize).copied().unwrap_or(false);
     let label = |i: u32| labels.get(i as usize).copied().unwrap_or(-1);
@@ -83,7 +107,14 @@ pub(super) fn bigger_fits(
             wider.push((f, ball));
         }
     }
-    wider.par_iter().filter_map(|(f, pts)| bigger_fit(survey, models, f, refit(pts, f.id), labels, foreground, p).map(|y| (f.id, y))).collect()
+    wider
+        .par_iter()
+        .filter_map(|(f, pts)| {
+            // Only the bigger types are fitted: the others' fits could not replace the block.
+            let bigger = bigger_types(models, f);
+            bigger_fit(survey, models, f, refit(pts, f.id, Some(&bigger)), labels, foreground, p).map(|y| (f.id, y))
+        })
+        .collect()
 }
 
 /// A bigger type's fit replaces a block only when at most this share of the points it

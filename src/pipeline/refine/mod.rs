@@ -90,9 +90,9 @@ impl Fitted {
 /// Refines fitted blocks against the whole survey (see the module notes). `segments`
 /// are the segmentation's labels and `foreground` says which points may be block points
 /// (step 4 seeds from unexplained foreground points, by segment and plan cell);
-/// `refit(indices, id)` fits a new block on those survey points and returns its plausible
-/// poses, the fit's own choice first (alternatives after it: see [`choose`]). Returns the
-/// blocks and per-point labels.
+/// `refit(indices, id, None)` fits a new block on those survey points and returns its
+/// plausible poses, the fit's own choice first (alternatives after it: see [`choose`])
+/// ([`Refit`]). Returns the blocks and per-point labels.
 pub fn refine(
     survey: &Survey,
     models: &[&PoseModel],
@@ -100,10 +100,15 @@ pub fn refine(
     segments: &[i32],
     foreground: &[bool],
     p: &RefineParams,
-    refit: &(dyn Fn(&[u32], i32) -> Vec<Fitted> + Sync),
+    refit: &Refit,
 ) -> (Vec<Fitted>, Vec<i32>) {
     refine_around_settled(survey, models, blocks, segments, foreground, p, refit, None, &std::collections::HashSet::new())
 }
+
+/// Fits a new block on survey points (`refit(indices, id, types)`): its plausible poses,
+/// the fit's own choice first; `types`, indices into the candidate models, limits the
+/// types fitted (`None`: every candidate).
+pub type Refit<'a> = dyn Fn(&[u32], i32, Option<&[usize]>) -> Vec<Fitted> + Sync + 'a;
 
 /// Segments a subset of the survey (the points where the mask is set) afresh: instances
 /// as lists of point indices.
@@ -124,7 +129,7 @@ pub fn refine_around_settled(
     segments: &[i32],
     foreground: &[bool],
     p: &RefineParams,
-    refit: &(dyn Fn(&[u32], i32) -> Vec<Fitted> + Sync),
+    refit: &Refit,
     resegment: Option<&Resegment>,
     settled: &std::collections::HashSet<i32>,
 ) -> (Vec<Fitted>, Vec<i32>) {
@@ -231,7 +236,7 @@ pub fn refine_around_settled(
             }
         }
         let extra: Vec<Fitted> = balls.par_iter().enumerate().filter_map(|(k, pts)| {
-            let r = choose(survey, models, refit(pts, next_id + k as i32), &labels, &foreground, p);
+            let r = choose(survey, models, refit(pts, next_id + k as i32, None), &labels, &foreground, p);
             if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
                 let c = pts.iter().fold(Vec3::ZERO, |a, &i| a + survey.points[i as usize]) / pts.len().max(1) as f32;
                 eprintln!("refine: ball {} round {round} at ({:.2}, {:.2}, {:.2}) points {} → {}", next_id + k as i32, c.x, c.y, c.z, pts.len(), r.as_ref().map_or("no fit".to_string(), |f| format!("block at {:.2?}", f.position())));

@@ -167,7 +167,7 @@ impl<'a> Survey<'a> {
 
     /// Points within tolerance of the block's posed surface: (index, distance).
     pub(super) fn explained(&self, model: &PoseModel, rotation: DMat3, position: DVec3, p: &RefineParams) -> Vec<(u32, f32)> {
-        self.explained_and_inside(model, rotation, position, p).0
+        self.classify(model, rotation, position, p, false).0
     }
 
     /// How much the survey says a block of a type is where it is posed: each explained
@@ -210,6 +210,13 @@ impl<'a> Survey<'a> {
 
     /// [`Self::explained`], the points inside the solid, and the points outside it whose beam crosses it.
     pub fn explained_inside_crossed(&self, model: &PoseModel, rotation: DMat3, position: DVec3, p: &RefineParams) -> (Vec<(u32, f32)>, usize, usize) {
+        self.classify(model, rotation, position, p, true)
+    }
+
+    /// [`Self::explained_inside_crossed`]; with `count_outside` false the beams of points
+    /// beyond the tolerance are not marched (they are neither explained nor inside) and
+    /// `crossed` counts only points within it.
+    fn classify(&self, model: &PoseModel, rotation: DMat3, position: DVec3, p: &RefineParams, count_outside: bool) -> (Vec<(u32, f32)>, usize, usize) {
         let reach = model.radius + p.mbes_tolerance_m.max(p.uav_tolerance_m);
         let rt = rotation.transpose();
         let found = self.tree.query(&position.as_vec3().to_array()).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();
@@ -222,9 +229,13 @@ impl<'a> Survey<'a> {
             let tol = self.tolerance(i, p);
             let x = (rt * (self.points[i].as_dvec3() - position)).as_vec3();
             let side = model.surface.side(x, tol);
-            if matches!(side, Side::Inside) {
-                inside += 1;
-                continue;
+            match side {
+                Side::Inside => {
+                    inside += 1;
+                    continue;
+                }
+                Side::Outside if !count_outside => continue,
+                _ => {}
             }
             // A point whose beam ran through the solid could not have been seen.
             let beam = self.beams.get(i).copied().unwrap_or(Vec3::ZERO);
