@@ -66,7 +66,8 @@ pub struct RefineParams {
     /// block's diameter, see [`Self::flatness_by_family`]) is ground: the seabed or an
     /// underlayer fitted by part of a block's surface (armour units show no large flat
     /// face; the thinnest right block on the held-out scenes was 3.7 % of its diameter,
-    /// ground fits 1–3 %).
+    /// ground fits 1–3 %). 0.02: on the MBES development scenes (pool and fresh set, both
+    /// seeds) 0.03 → 0.02 found 42 more blocks for 24 more false ones.
     pub min_thickness_rel: f32,
     /// A block thinner than this (× its diameter) is ground too when the segmentation
     /// calls fewer than [`Self::ground_foreground_share`] of its explained points block
@@ -146,13 +147,14 @@ impl RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, retype_about_seen: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, rehypothesise_bigger: true, max_free_space: 0.1, min_thickness_rel: 0.03, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5, max_penetration: 0.1, penetration_depth_rel: 0.04, beam_start_tolerances: 2.0, resegment_round: Some(1), max_loose_rel: 2.0, flatness_by_family: true, untangle: true }
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, retype_about_seen: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, rehypothesise_bigger: true, max_free_space: 0.1, min_thickness_rel: 0.02, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5, max_penetration: 0.1, penetration_depth_rel: 0.04, beam_start_tolerances: 2.0, resegment_round: Some(1), max_loose_rel: 2.0, flatness_by_family: true, untangle: true }
     }
 }
 
 /// [`RefineParams::min_thickness_rel`] where seeded runs are merged ([`merge_runs`](super::merge_runs)): the
 /// runs' agreement weeds out most ground fits, so thinner fits may be blocks (36 MBES
 /// development scenes, three runs: detection 96.6 / 86.9 % with 0.03, 95.0 / 89.1 with 0.02).
+/// One run's default is as thin now; this bounds a thicker setting.
 pub const MERGED_MIN_THICKNESS_REL: f32 = 0.02;
 
 impl RefineParams {
