@@ -360,7 +360,9 @@ pub fn detect(
     let ball_alternatives = if beams.is_empty() { BALL_ALTERNATIVES } else { BALL_ALTERNATIVES_WITH_BEAMS };
     // Several runs only make sense where refinement can judge their blocks together.
     let runs = if options.refine.is_some() && survey.is_some() { options.runs.max(1) } else { 1 };
-    let refine_params = options.refine.map(|p| p.for_runs(runs));
+    // Without the network there is no ground call to drop blocks by (region growing leaves
+    // many block points unsegmented).
+    let refine_params = options.refine.map(|p| if foreground.is_none() { p.without_ground_call() } else { p }).map(|p| p.for_runs(runs));
     let mut skipped = Vec::new();
     let mut results: Vec<(Vec<refine::Fitted>, Vec<i32>)> = Vec::with_capacity(runs);
     // The first run's well-seen blocks, which the later runs take over ([`SETTLED_POINTS`]).
@@ -449,12 +451,6 @@ pub fn detect(
                 };
                 // Leftovers are looked for among the block points: the network's block/ground
                 // call, else every segmented point.
-                // Without the network there is no ground call to drop blocks by: region growing
-                // leaves many block points unsegmented.
-                let params = &match foreground {
-                    Some(_) => *params,
-                    None => refine::RefineParams { min_foreground_share: 0.0, ..*params },
-                };
                 let foreground = foreground.clone().unwrap_or_else(|| labels.iter().map(|&l| l >= 0).collect());
                 // The network once more on the points the first blocks leave unexplained.
                 #[cfg(feature = "learn")]
@@ -483,12 +479,8 @@ pub fn detect(
     let t = Instant::now();
     let (fitted, labels) = match (&refine_params, &survey) {
         (Some(params), Some(survey)) if results.len() > 1 => {
-            let params = match foreground {
-                Some(_) => *params,
-                None => refine::RefineParams { min_foreground_share: 0.0, ..*params },
-            };
             let foreground = foreground.clone().unwrap_or_else(|| labels.iter().map(|&l| l >= 0).collect());
-            refine::merge_runs(survey, &candidates, results, &foreground, &params, &refine::MergeRule::majority(runs), &settled_ids)
+            refine::merge_runs(survey, &candidates, results, &foreground, params, &refine::MergeRule::majority(runs), &settled_ids)
         }
         _ => results.pop().unwrap_or_default(),
     };

@@ -52,7 +52,7 @@ pub use bigger::BIGGER_MAX_OTHERS_SHARE;
 pub use calibrate::{REFERENCE_SIGMA_M, calibrate};
 pub use flatness::{flatness_scale, thickness};
 pub use merge::{MergeRule, merge_runs};
-pub use params::{BEAM_STEP_REL, LeftoverSeeds, MERGED_MIN_THICKNESS_REL, RefineParams};
+pub use params::{BEAM_STEP_REL, LeftoverSeeds, MERGED_MIN_THICKNESS_REL, NO_GROUND_CALL_MIN_THICKNESS_REL, RefineParams};
 pub use penetration::mutual_penetration;
 pub use polish::POLISH_POINTS;
 pub use retype::{RETYPE_GAIN, RETYPE_INSIDE_PENALTY, RETYPE_SIZE_RATIO};

@@ -157,7 +157,22 @@ impl Default for RefineParams {
 /// One run's default is as thin now; this bounds a thicker setting.
 pub const MERGED_MIN_THICKNESS_REL: f32 = 0.02;
 
+/// [`RefineParams::min_thickness_rel`] without the network's block / ground call (region
+/// growing, given segments): no ground call backs the flatness test there, and 0.02 took
+/// the seabed for blocks (held-out sets 9801–9807, `--classical`, `--seed` 1: detection
+/// 86.6 / 84.9 % on armour with both sensors with 0.03, 79.0 / 84.6 with 0.02; UAV only
+/// 96.1 / 83.4 and 86.5 / 84.6; MBES mostly 93.7 / 71.2 and 83.9 / 71.2). Merged runs
+/// still thin it to [`MERGED_MIN_THICKNESS_REL`] ([`RefineParams::for_runs`]), as before.
+pub const NO_GROUND_CALL_MIN_THICKNESS_REL: f32 = 0.03;
+
 impl RefineParams {
+    /// These parameters where no network calls points block or ground: every explained
+    /// point counts as called block ([`Self::min_foreground_share`] 0), and flat fits are
+    /// ground below [`NO_GROUND_CALL_MIN_THICKNESS_REL`] at least (before [`Self::for_runs`]).
+    pub fn without_ground_call(&self) -> RefineParams {
+        RefineParams { min_foreground_share: 0.0, min_thickness_rel: self.min_thickness_rel.max(NO_GROUND_CALL_MIN_THICKNESS_REL), ..*self }
+    }
+
     /// The parameters for each of `runs` seeded runs and their merge: these with the
     /// thinner ground test of [`MERGED_MIN_THICKNESS_REL`] where there are several.
     pub fn for_runs(&self, runs: usize) -> RefineParams {
