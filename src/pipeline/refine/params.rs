@@ -157,8 +157,8 @@ impl Default for RefineParams {
 /// One run's default is as thin now; this bounds a thicker setting.
 pub const MERGED_MIN_THICKNESS_REL: f32 = 0.02;
 
-/// [`RefineParams::min_thickness_rel`] without the network's block / ground call (region
-/// growing, given segments): no ground call backs the flatness test there, and 0.02 took
+/// [`RefineParams::min_thickness_rel`] without the network's block / ground call (the
+/// classical baseline's region growing): no ground call backs the flatness test there, and 0.02 took
 /// the seabed for blocks (held-out sets 9801–9807, `--classical`, `--seed` 1: detection
 /// 86.6 / 84.9 % on armour with both sensors with 0.03, 79.0 / 84.6 with 0.02; UAV only
 /// 96.1 / 83.4 and 86.5 / 84.6; MBES mostly 93.7 / 71.2 and 83.9 / 71.2). Merged runs
