@@ -192,3 +192,22 @@ pub enum LeftoverSeeds {
     /// a missed block is bounded by the blocks already explaining their points).
     Components,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn without_the_ground_call_flat_fits_stay_ground_for_one_run_only() {
+        let p = RefineParams::default();
+        let thin = 0.025;
+        // With the network's call a fit 2.5 % of its diameter thick is a block; without it, ground.
+        assert!(!p.ground_like(thin, 100, 100));
+        let classical = p.without_ground_call();
+        assert!(classical.ground_like(thin, 100, 100));
+        assert!(classical.foreground_enough(0, 100), "every explained point counts as called block");
+        // Merged runs thin the test as they did before.
+        assert!(!classical.for_runs(3).ground_like(thin, 100, 100));
+        assert_eq!(classical.for_runs(1), classical);
+    }
+}
