@@ -26,13 +26,8 @@ fn with_other_types(y: &mut Fitted, f: &Fitted, models: &[&PoseModel]) {
     }
 }
 
-/// Whether `f`'s type has a bigger one in its family (same symmetry group order, diameter
-/// more than 1.1 × as large): a block seen in part by MBES is often fitted as a smaller one.
-fn has_bigger_type(models: &[&PoseModel], f: &Fitted) -> bool {
-    !bigger_types(models, f).is_empty()
-}
-
-/// The models (indices) of `f`'s family bigger than its type: diameter more than 1.1 × as large.
+/// The models (indices) of `f`'s family bigger than its type (same symmetry group order,
+/// diameter more than 1.1 × as large): a block seen in part by MBES is often fitted as a smaller one.
 fn bigger_types(models: &[&PoseModel], f: &Fitted) -> Vec<usize> {
     let Some(m) = models.get(f.model) else { return Vec::new() };
     (0..models.len()).filter(|&k| same_family(models[k], m) && models[k].diameter > 1.1 * m.diameter).collect()
@@ -96,24 +91,22 @@ pub(super) fn bigger_fits(
 ) -> Vec<(i32, Fitted)> {
     let is_foreground = |i: u32| foreground.get(i as usize).copied().unwrap_or(false);
     let label = |i: u32| labels.get(i as usize).copied().unwrap_or(-1);
-    let mut wider: Vec<(&Fitted, Vec<u32>)> = Vec::new();
+    let mut wider: Vec<(&Fitted, Vec<u32>, Vec<usize>)> = Vec::new();
     for f in blocks {
-        if checked.contains(&f.id) || !has_bigger_type(models, f) {
+        let bigger = bigger_types(models, f);
+        if checked.contains(&f.id) || bigger.is_empty() {
             continue;
         }
         let c = f.position().as_vec3();
         let ball: Vec<u32> = survey.within(c, reach).into_iter().filter(|&i| is_foreground(i) && (label(i) < 0 || label(i) == f.id)).collect();
         if ball.len() >= p.min_points {
-            wider.push((f, ball));
+            wider.push((f, ball, bigger));
         }
     }
     wider
         .par_iter()
-        .filter_map(|(f, pts)| {
-            // Only the bigger types are fitted: the others' fits could not replace the block.
-            let bigger = bigger_types(models, f);
-            bigger_fit(survey, models, f, refit(pts, f.id, Some(&bigger)), labels, foreground, p).map(|y| (f.id, y))
-        })
+        // Only the bigger types are fitted: the others' fits could not replace the block.
+        .filter_map(|(f, pts, bigger)| bigger_fit(survey, models, f, refit(pts, f.id, Some(bigger)), labels, foreground, p).map(|y| (f.id, y)))
         .collect()
 }
 
