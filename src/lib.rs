@@ -7,6 +7,7 @@
 #[cfg(feature = "gui")]
 pub mod app;
 pub mod catalog;
+pub mod change;
 pub mod cli;
 pub mod cloud;
 pub mod eval;

@@ -32,6 +32,8 @@ enum Command {
     Segment(cli::segment::SegmentArgs),
     /// Picture of clouds (top or oblique view) as PNG, without a display.
     Render(cli::render::RenderArgs),
+    /// What changed between two surveys' plans: moved, sunk, rotated, missing and new blocks.
+    Compare(cli::compare::CompareArgs),
     /// Compare a plan with a truth plan: segmentation, pose, detection, type metrics.
     Eval(cli::eval::EvalArgs),
     /// Fit the pose and type of every segment of labelled clouds (PPF + ICP).
@@ -56,6 +58,7 @@ fn main() -> std::process::ExitCode {
         Some(Command::Train(a)) => cli::train::run(a),
         #[cfg(feature = "learn")]
         Some(Command::Segment(a)) => cli::segment::run(a),
+        Some(Command::Compare(a)) => cli::compare::run(a),
         Some(Command::Eval(a)) => cli::eval::run(a),
         Some(Command::Fit(a)) => cli::fit::run(a),
         Some(Command::Bench(a)) => cli::bench::run(a),

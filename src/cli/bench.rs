@@ -73,6 +73,8 @@ pub enum BenchCommand {
     /// Time of segmentation and of the whole `detect` on a survey (optionally enlarged by
     /// copies laid side by side), per stage.
     Detect(super::bench_detect::DetectBench),
+    /// Time of `compare` on two large plans with known changes (copies of a plan side by side).
+    Compare(super::compare::CompareBench),
 }
 
 /// Arguments of `blockscan bench fit`.
@@ -133,6 +135,7 @@ struct ReadResult {
 pub fn run(args: BenchArgs) -> Result<()> {
     match args.command {
         BenchCommand::Detect(a) => super::bench_detect::run(a),
+        BenchCommand::Compare(a) => super::compare::bench(a),
         BenchCommand::Synth { blocks, scenes, seed, catalog, types, placement, profile, keep, json } => {
             super::bench_synth::run(super::bench_synth::Options { blocks, scenes, seed, catalog, types, placement, profile, keep, json })
         }
