@@ -198,16 +198,48 @@ fn non_watertight_mesh_names_the_file() {
 }
 
 #[test]
-fn inward_mesh_is_rejected() {
+fn inward_mesh_is_turned_outward() {
     let f = Fixture::new();
-    let mut m = dolos(1.0);
-    for t in &mut m.triangles {
+    let m = dolos(1.0);
+    let mut inward = m.clone();
+    for t in &mut inward.triangles {
         t.swap(1, 2);
     }
-    mesh::write_ply(&f.path("inside_out.ply"), &m).unwrap();
-    let e = f.load(&entry("I", "inside_out.ply", "")).unwrap_err();
-    assert!(matches!(e, CatalogError::NonPositiveVolume { .. }), "{e:?}");
-    assert!(e.to_string().contains("inside_out.ply"));
+    mesh::write_ply(&f.path("inside_out.ply"), &inward).unwrap();
+    let c = f.load(&entry("I", "inside_out.ply", "")).unwrap();
+    let b = &c.blocks[0];
+    assert!(b.repair.reversed, "{}", b.repair);
+    assert!((b.volume - m.volume()).abs() < 1e-9 * m.volume().max(1.0));
+}
+
+/// Meshes as real tools write them (tests/fixtures/meshes, from
+/// scripts/make_mesh_fixtures.py): each loads, with what was repaired, and keeps its shape.
+#[test]
+fn meshes_from_real_tools_are_repaired() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/meshes/catalog.toml");
+    let c = Catalog::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    let union_volume = 0.347_488;
+    let get = |n: &str| c.get(n).unwrap_or_else(|| panic!("{n}"));
+    // The boolean union: a soup of per-face corners with float noise and 24 T-junctions
+    // closed by zero-area slivers.
+    let u = get("UNION");
+    assert!(u.repair.merged_vertices > 0 && u.repair.flipped_slivers == 24 && u.repair.remaining_slivers == 0, "{}", u.repair);
+    assert!((u.volume / union_volume - 1.0).abs() < 1e-4, "{}", u.volume);
+    assert_eq!(u.mesh.vertices.len(), 122 + 24);
+    // STL with per-face vertices that differ by float noise.
+    let s = get("SOUP");
+    assert!(s.repair.merged_vertices > 0, "{}", s.repair);
+    assert_eq!(s.mesh.vertices.len(), 122);
+    assert!((s.volume / union_volume - 1.0).abs() < 1e-4, "{}", s.volume);
+    // OBJ of quads with normals: nothing to repair.
+    let q = get("QUADS");
+    assert!(q.repair.is_empty(), "{}", q.repair);
+    assert!((q.volume - 0.576).abs() < 1e-6, "{}", q.volume);
+    // Millimetres.
+    let m = get("MM");
+    assert!((m.volume / union_volume - 1.0).abs() < 1e-4, "{}", m.volume);
+    let table = blockscan::catalog::summary::summary_table(&c);
+    assert!(table.contains("UNION: mesh repaired on loading") && table.contains("24 zero-area slivers flipped away"), "{table}");
 }
 
 #[test]

@@ -90,8 +90,9 @@ pub enum CatalogError {
         error: MeshError,
     },
     /// The mesh is not a closed, consistently oriented surface (holes, flipped or degenerate
-    /// triangles). Pose fitting and volume need a closed mesh: repair it in a mesh editor.
-    #[error("{}: block {block:?}: mesh {}: {defect}", catalog.display(), mesh.display())]
+    /// triangles) even after the repairs that keep its shape (see [`super::mesh::MeshRepair`]).
+    /// Pose fitting and volume need a closed mesh.
+    #[error("{}: block {block:?}: mesh {}: {defect} (after merging coincident vertices and removing slivers; close the surface in a mesh editor)", catalog.display(), mesh.display())]
     NotWatertight {
         /// The catalog file.
         catalog: PathBuf,

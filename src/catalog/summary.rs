@@ -56,5 +56,8 @@ pub fn summary_table(catalog: &Catalog) -> String {
         out.push_str(line.trim_end());
         out.push('\n');
     }
+    for b in catalog.blocks.iter().filter(|b| !b.repair.is_empty()) {
+        out.push_str(&format!("{}: mesh repaired on loading: {}\n", b.name, b.repair));
+    }
     out
 }

@@ -7,12 +7,14 @@ mod check;
 mod error;
 mod obj;
 mod ply;
+mod repair;
 mod stl;
 
 pub use check::MeshDefect;
 pub use error::MeshError;
 pub use obj::{read_obj, read_obj_bytes, write_obj};
 pub use ply::{read_ply, read_ply_bytes, write_ply};
+pub use repair::{MeshRepair, WELD_TOLERANCE_REL};
 pub use stl::{read_stl, read_stl_bytes};
 
 use glam::{DVec3, Vec3};
