@@ -18,4 +18,5 @@ pub mod plan;
 pub mod pose;
 pub mod preview;
 pub mod segment;
+pub mod shipped;
 pub mod synth;

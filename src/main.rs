@@ -5,22 +5,34 @@ use clap::{Parser, Subcommand};
 
 /// Wave-dissipating blocks from breakwater point clouds.
 #[derive(Parser, Debug)]
-#[command(name = "blockscan", version, about)]
+#[command(name = "blockscan", version, about, after_help = TOP_EXAMPLES)]
 struct Cli {
     /// Without a subcommand, the app opens on the bundled sample.
     #[command(subcommand)]
     command: Option<Command>,
 }
 
+const TOP_EXAMPLES: &str = "Examples:
+  blockscan detect uav:survey.ply mbes:soundings.xyz --out plan.json
+  blockscan gui --open uav:survey.ply --plan plan.json
+  blockscan eval --truth truth.json --plan plan.json";
+
+const DETECT_EXAMPLES: &str = "Examples:
+  blockscan detect uav:survey.ply mbes:soundings.xyz --out plan.json
+  blockscan detect survey.laz --types TP4,TP8 --out plan.csv --labels labelled.ply
+  blockscan detect survey.ply --classical --out baseline.json   # the region-growing baseline";
+
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Describe point-cloud files: format, points, bounds, fields, density.
+    /// Describe point-cloud files (format, points, bounds, fields, density) and the
+    /// catalog and network `detect` uses.
     Info(cli::info::InfoArgs),
     /// Merge clouds and write PLY, LAS or LAZ in survey coordinates.
     Convert(cli::convert::ConvertArgs),
     /// Block catalog: generate the parametric catalog, describe a catalog.
     Blocks(cli::blocks::BlocksArgs),
     /// The whole job: segmentation, pose and type of every block, as a plan.
+    #[command(after_help = DETECT_EXAMPLES)]
     Detect(cli::detect::DetectArgs),
     /// Synthetic breakwater scenes: physics stacking, UAV/MBES simulation, truth plans.
     Synth(cli::synth::SynthArgs),

@@ -142,7 +142,7 @@ fn synth_command_reports_bad_arguments() {
         String::from_utf8_lossy(&o.stderr).to_string()
     };
     let e = run(&["--types", "TP4,XX9"]);
-    assert!(e.contains("XX9") && e.contains("catalog.toml"), "{e}");
+    assert!(e.contains("XX9") && e.contains("catalog built-in"), "{e}");
     let profile = dir.path().join("p.toml");
     std::fs::write(&profile, "[uav]\ndensity_per_m2 = -5\n").expect("write");
     let e = run(&["--profile", profile.to_str().expect("utf8")]);

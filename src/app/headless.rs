@@ -366,7 +366,7 @@ pub fn command_for(app: &App, a: &Action) -> Result<Command> {
         Action::Add { type_name, at } => Command::Add(type_name.clone(), DVec3::from_array(*at)),
         Action::Undo => Command::Undo,
         Action::Redo => Command::Redo,
-        Action::Open { files } => Command::OpenClouds(crate::cli::parse_inputs(files, None)),
+        Action::Open { files } => Command::OpenClouds(crate::cloud::parse_inputs(files, None)),
         Action::OpenPlan { path } => Command::OpenPlan(path.clone()),
         Action::RunPipeline => Command::RunPipeline,
         Action::DetectTypes { types } => Command::DetectTypes(types.clone()),

@@ -79,7 +79,7 @@ pub fn refit(scene: Arc<Scene>, catalog: Arc<Catalog>, id: u32, request: RefitRe
     let none = |note: String| Ok(JobOutput::Refit { id, type_name: type_name.clone(), label: label.clone(), fit: None, note: Some(note) });
     r.stage(0, 2, "PPF model");
     let params = crate::pose::ModelParams::default();
-    let models = match crate::cli::fit::load_models(&catalog, Some(std::slice::from_ref(&type_name)), &params, &crate::cli::fit::default_cache_dir()) {
+    let models = match crate::pose::batch::load_models(&catalog, Some(std::slice::from_ref(&type_name)), &params, &crate::pose::batch::default_cache_dir()) {
         Ok(m) => m,
         Err(e) => return none(format!("no PPF model: {e:#}")),
     };
@@ -295,7 +295,7 @@ pub fn open_clouds(inputs: Vec<Input>, r: &Reporter) -> Result<JobOutput, JobErr
 /// Loads a catalog (the "open catalog" job).
 pub fn open_catalog(path: PathBuf, r: &Reporter) -> Result<JobOutput, JobError> {
     r.stage(0, 1, "load catalog");
-    let c = Catalog::load(&path).map_err(|e| JobError::Failed(e.to_string()))?;
+    let c = crate::shipped::load_catalog(Some(&path)).map_err(|e| JobError::Failed(e.to_string()))?;
     r.log(format!("catalog {}: {} block types", path.display(), c.blocks.len()));
     Ok(JobOutput::Catalog(c))
 }
@@ -310,14 +310,8 @@ pub fn open_plan(path: PathBuf, r: &Reporter) -> Result<JobOutput, JobError> {
     Ok(JobOutput::Plan(plan, path))
 }
 
-/// The trained segmentation network shipped with blockscan, if present.
-pub fn default_model_dir() -> PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/segment")
-}
-
 /// The pipeline on the open scene: (1) cloud statistics, then [`crate::pipeline::detect`]
-/// — (2) segmentation (the trained network when `assets/models/segment` exists, else the
-/// classical region growing) and (3) pose and type by PPF + ICP — the same function as
+/// — (2) segmentation by the built-in network and (3) pose and type by PPF + ICP — the same function as
 /// `blockscan detect`. Without a catalog only the statistics run.
 pub fn run_pipeline(scene: Arc<Scene>, catalog: Option<Arc<Catalog>>, types: Option<Vec<String>>, runs: usize, r: &Reporter) -> Result<JobOutput, JobError> {
     use crate::pipeline::{DetectOptions, Segmentation, Stage};
@@ -346,14 +340,9 @@ pub fn run_pipeline(scene: Arc<Scene>, catalog: Option<Arc<Catalog>>, types: Opt
         r.log("detection skipped: open a block catalog first");
         return Ok(JobOutput::Pipeline(out));
     };
-    let model = default_model_dir();
-    let segmentation = if model.join("config.json").is_file() || model.is_dir() {
-        r.log(format!("segmentation: network in {}", model.display()));
-        Segmentation::Network(model)
-    } else {
-        r.log("segmentation: no trained network shipped; classical region growing");
-        Segmentation::Classical(Default::default())
-    };
+    let model = crate::shipped::ModelSource::BuiltIn;
+    r.log(format!("segmentation: {} network ({})", model.name(), model.hash().unwrap_or_default()));
+    let segmentation = Segmentation::Network(model);
     if runs > 1 {
         r.log(format!("pose and refinement: {runs} seeded runs, merged"));
     }
@@ -361,7 +350,7 @@ pub fn run_pipeline(scene: Arc<Scene>, catalog: Option<Arc<Catalog>>, types: Opt
         segmentation,
         types,
         screen_types: true,
-        model_cache: crate::cli::fit::default_cache_dir(),
+        model_cache: crate::pose::batch::default_cache_dir(),
         seed: 1,
         min_points: 50,
         refine: Some(Default::default()),

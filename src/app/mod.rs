@@ -108,14 +108,15 @@ pub struct App {
     ctx: Option<egui::Context>,
 }
 
-/// The bundled sample: clouds, catalog, plan (paths relative to the crate, checked at run time).
+/// The bundled sample: clouds and plan (paths in the source tree, checked at run time) and
+/// the built-in catalog.
 pub fn sample_paths() -> (Vec<Input>, PathBuf, PathBuf) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
     let inputs = vec![
         Input { path: root.join("samples/sample_uav.ply"), sensor: Some(crate::cloud::Sensor::Uav) },
         Input { path: root.join("samples/sample_mbes.xyz"), sensor: Some(crate::cloud::Sensor::Mbes) },
     ];
-    (inputs, root.join("blocks/catalog.toml"), root.join("samples/sample_truth.json"))
+    (inputs, PathBuf::from(crate::shipped::CATALOG_NAME), root.join("samples/sample_truth.json"))
 }
 
 impl App {
@@ -216,9 +217,9 @@ impl App {
         match out {
             JobOutput::Clouds { inputs, scene, sources } => {
                 self.remember(recent::Entry::clouds(&inputs));
-                for (i, s) in inputs.iter().zip(&sources) {
+                for (cloud, s) in scene.clouds.iter().zip(&sources) {
                     if *s != crate::cloud::SensorSource::Given {
-                        self.session.log(Level::Info, format!("{}: sensor {:?} ({s:?})", i.path.display(), i.sensor));
+                        self.session.log(Level::Info, format!("{}: sensor {} ({})", cloud.path.display(), cloud.sensor, s.describe()));
                     }
                 }
                 self.session.set_scene(inputs, scene);
@@ -604,9 +605,9 @@ impl App {
         if !o.clouds.is_empty() {
             self.commands.push(Command::OpenClouds(o.clouds.clone()));
         }
-        if let Some(c) = &o.catalog {
-            self.commands.push(Command::OpenCatalog(c.clone()));
-        }
+        // Clouds or a plan without a catalog are read with the built-in one.
+        let catalog = o.catalog.clone().unwrap_or_else(|| PathBuf::from(crate::shipped::CATALOG_NAME));
+        self.commands.push(Command::OpenCatalog(catalog));
         if let Some(p) = &o.plan {
             self.commands.push(Command::OpenPlan(p.clone()));
         }

@@ -56,6 +56,8 @@ pub struct BlockType {
     pub height: f64,
     /// blake3 of the mesh file's bytes followed by its units, identifying the model.
     pub mesh_hash: [u8; 32],
+    /// What loading repaired in the mesh file (coincident vertices, slivers, ...).
+    pub repair: mesh::MeshRepair,
 }
 
 impl BlockType {
@@ -119,6 +121,7 @@ impl BlockType {
             symmetry,
             symmetry_declared,
             mesh_hash,
+            repair: mesh::MeshRepair::default(),
         }
     }
 }
@@ -142,6 +145,25 @@ impl Catalog {
     /// Builds the catalog from an already parsed file; relative mesh paths are resolved
     /// against `path`'s folder.
     pub fn from_file(path: &Path, file: &CatalogFile) -> Result<Catalog, CatalogError> {
+        Catalog::from_file_with(path, file, &read_mesh_file)
+    }
+
+    /// Builds a catalog whose TOML text and meshes are in memory (the one built into the
+    /// binary): `meshes` maps each entry's `mesh` string to the file's bytes. `path` names
+    /// the catalog in messages and plans.
+    pub fn from_memory(path: &Path, toml: &str, meshes: &[(&str, &[u8])]) -> Result<Catalog, CatalogError> {
+        let file = CatalogFile::parse(path, toml)?;
+        let lookup = |catalog: &Path, entry: &BlockEntry, mesh_path: &Path| -> Result<Vec<u8>, CatalogError> {
+            meshes
+                .iter()
+                .find(|(name, _)| *name == entry.mesh)
+                .map(|(_, bytes)| bytes.to_vec())
+                .ok_or_else(|| CatalogError::MissingMesh { catalog: catalog.to_path_buf(), block: entry.name.clone(), mesh: mesh_path.to_path_buf() })
+        };
+        Catalog::from_file_with(path, &file, &lookup)
+    }
+
+    fn from_file_with(path: &Path, file: &CatalogFile, mesh_bytes: &MeshBytes) -> Result<Catalog, CatalogError> {
         if file.blocks.is_empty() {
             return Err(CatalogError::Empty {
                 path: path.to_path_buf(),
@@ -159,7 +181,7 @@ impl Catalog {
         let blocks = file
             .blocks
             .iter()
-            .map(|b| load_block(path, b))
+            .map(|b| load_block(path, b, mesh_bytes))
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Catalog {
             path: path.to_path_buf(),
@@ -173,7 +195,19 @@ impl Catalog {
     }
 }
 
-fn load_block(catalog: &Path, entry: &BlockEntry) -> Result<BlockType, CatalogError> {
+/// The bytes of a block entry's mesh: (catalog path, entry, resolved mesh path) → bytes.
+type MeshBytes<'a> = dyn Fn(&Path, &BlockEntry, &Path) -> Result<Vec<u8>, CatalogError> + 'a;
+
+/// Reads a mesh file from disk for [`Catalog::from_file`].
+fn read_mesh_file(catalog: &Path, entry: &BlockEntry, mesh_path: &Path) -> Result<Vec<u8>, CatalogError> {
+    let block = entry.name.clone();
+    if !mesh_path.is_file() {
+        return Err(CatalogError::MissingMesh { catalog: catalog.to_path_buf(), block, mesh: mesh_path.to_path_buf() });
+    }
+    std::fs::read(mesh_path).map_err(|error| CatalogError::Mesh { catalog: catalog.to_path_buf(), block, error: mesh::MeshError::Io { path: mesh_path.to_path_buf(), error } })
+}
+
+fn load_block(catalog: &Path, entry: &BlockEntry, mesh_bytes: &MeshBytes) -> Result<BlockType, CatalogError> {
     let block = entry.name.clone();
     let invalid = |message: &str| CatalogError::InvalidEntry {
         catalog: catalog.to_path_buf(),
@@ -203,32 +237,21 @@ fn load_block(catalog: &Path, entry: &BlockEntry) -> Result<BlockType, CatalogEr
             None => None,
         };
     let mesh_path = file::resolve_mesh_path(catalog, &entry.mesh);
-    if !mesh_path.is_file() {
-        return Err(CatalogError::MissingMesh {
-            catalog: catalog.to_path_buf(),
-            block,
-            mesh: mesh_path,
-        });
-    }
     let mesh_error = |error| CatalogError::Mesh {
         catalog: catalog.to_path_buf(),
         block: block.clone(),
         error,
     };
-    let bytes = std::fs::read(&mesh_path).map_err(|error| {
-        mesh_error(mesh::MeshError::Io {
-            path: mesh_path.clone(),
-            error,
-        })
-    })?;
+    let bytes = mesh_bytes(catalog, entry, &mesh_path)?;
     let mut hasher = blake3::Hasher::new();
     hasher.update(&bytes);
     hasher.update(b"\0units=");
     hasher.update(units.as_str().as_bytes());
     let mesh_hash = *hasher.finalize().as_bytes();
-    let mesh = mesh::read_mesh_bytes(&mesh_path, &bytes)
+    let mut mesh = mesh::read_mesh_bytes(&mesh_path, &bytes)
         .map_err(mesh_error)?
         .scaled(units.to_metres());
+    let repair = mesh.repair();
 
     mesh.check_watertight()
         .map_err(|defect| CatalogError::NotWatertight {
@@ -269,7 +292,7 @@ fn load_block(catalog: &Path, entry: &BlockEntry) -> Result<BlockType, CatalogEr
         },
     };
     let declared = entry.symmetry.is_some();
-    Ok(BlockType::assemble(
+    let mut block = BlockType::assemble(
         &entry.name,
         &entry.family,
         entry.mass_t,
@@ -278,5 +301,7 @@ fn load_block(catalog: &Path, entry: &BlockEntry) -> Result<BlockType, CatalogEr
         symmetry,
         declared,
         mesh_hash,
-    ))
+    );
+    block.repair = repair;
+    Ok(block)
 }

@@ -1,6 +1,5 @@
 //! `blockscan bench`: speed measurements that print a table (never asserted in tests).
 
-use crate::catalog::Catalog;
 use crate::cloud::{Sensor, read_cloud};
 use crate::eval::{EvalOptions, LabelledPoints, evaluate};
 use crate::plan::{Block, Plan};
@@ -47,8 +46,8 @@ pub enum BenchCommand {
         /// Seed of the set.
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Block catalog.
-        #[arg(long, default_value = "assets/blocks/catalog.toml")]
+        /// Block catalog (TOML); `built-in`: the catalog built into blockscan.
+        #[arg(long, default_value = crate::shipped::CATALOG_NAME)]
         catalog: PathBuf,
         /// Block types.
         #[arg(long, default_value = "TP4,TP8")]
@@ -80,8 +79,8 @@ pub enum BenchCommand {
 /// Arguments of `blockscan bench fit`.
 #[derive(clap::Args, Debug)]
 pub struct FitBench {
-    /// Block catalog.
-    #[arg(long, default_value = super::eval::DEFAULT_CATALOG)]
+    /// Block catalog (TOML); `built-in`: the catalog built into blockscan.
+    #[arg(long, default_value = crate::shipped::CATALOG_NAME)]
     pub catalog: PathBuf,
     /// Candidate types (comma-separated); the region's blocks take them in turn.
     #[arg(long, value_delimiter = ',', default_value = "TP4,TP8")]
@@ -172,8 +171,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
 
 /// `blockscan bench fit`.
 fn bench_fit(b: &FitBench) -> Result<()> {
-    use super::fit::{FitOptions, Segment, block_of, fit_all, load_models};
-    let catalog = Catalog::load(&b.catalog)?;
+    use crate::pipeline::block_of;
+    use crate::pose::batch::{FitOptions, Segment, fit_all, load_models};
+    let catalog = crate::shipped::load_catalog(Some(&b.catalog))?;
     let mut types = Vec::new();
     for n in &b.types {
         types.push(catalog.get(n.trim()).with_context(|| format!("no block type {n:?} in {}", b.catalog.display()))?);
@@ -323,11 +323,12 @@ struct SensorTally {
 
 /// `blockscan bench fit --scene ...`: fit synth scenes with their truth labels as segments.
 fn bench_fit_scenes(b: &FitBench) -> Result<()> {
-    use super::fit::{FitOptions, Segment, block_of, fit_all, load_models};
+    use crate::pipeline::block_of;
+    use crate::pose::batch::{FitOptions, Segment, fit_all, load_models};
     use crate::cloud::FieldValues;
     use kiddo::{ImmutableKdTree, SquaredEuclidean};
     use std::collections::BTreeMap;
-    let catalog = Catalog::load(&b.catalog)?;
+    let catalog = crate::shipped::load_catalog(Some(&b.catalog))?;
     let model_params = b.ppf.model_params();
     let cache = tempfile::tempdir()?;
     let models = load_models(&catalog, Some(&b.types), &model_params, cache.path())?;
@@ -340,7 +341,7 @@ fn bench_fit_scenes(b: &FitBench) -> Result<()> {
         let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("scene");
         let truth_path = path.with_file_name(format!("{stem}.truth.json"));
         let truth = crate::plan::read_plan(&truth_path)?;
-        let ids = super::eval::instance_ids(&cloud, path, "instance")?;
+        let ids = crate::cloud::instance_ids(&cloud, path, "instance")?;
         let sensors: Vec<i32> = match cloud.field("sensor").map(|f| &f.values) {
             Some(FieldValues::Int(v)) => v.clone(),
             _ => vec![cloud.sensor.code(); cloud.len()],

@@ -2,7 +2,6 @@
 //! survey, optionally enlarged by laying copies of it side by side (a 1M-point survey
 //! from a 125k-point scene), printed as a table.
 
-use crate::catalog::Catalog;
 use crate::cloud::{FieldValues, Input, Scene};
 use crate::pipeline::refine::RefineParams;
 use crate::pipeline::{DetectOptions, Segmentation, detect};
@@ -22,11 +21,14 @@ pub struct DetectBench {
     /// Copies of the survey laid side by side along x (1 = as read).
     #[arg(long, default_value_t = 1)]
     pub copies: usize,
-    /// Segmentation model folder.
-    #[arg(long, default_value = super::detect::DEFAULT_MODEL)]
-    pub model: PathBuf,
-    /// Block catalog.
-    #[arg(long, default_value = "assets/blocks/catalog.toml")]
+    /// Segmentation model folder (default: the network built into blockscan).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Segment with the classical baseline (region growing) instead of the network.
+    #[arg(long, conflicts_with = "model")]
+    pub classical: bool,
+    /// Block catalog (TOML); `built-in`: the catalog built into blockscan.
+    #[arg(long, default_value = crate::shipped::CATALOG_NAME)]
     pub catalog: PathBuf,
     /// Candidate types.
     #[arg(long, value_delimiter = ',', default_value = "TP4,TP8")]
@@ -153,7 +155,7 @@ pub fn run(args: DetectBench) -> Result<()> {
                 let per_point = c.field("sensor");
                 sensor.extend((0..c.points.len()).map(|i| per_point.and_then(|f| f.values.get_f64(i)).map(|v| v as i32).unwrap_or(c.sensor.code())));
             }
-            let segmenter = crate::segment::infer::Segmenter::load(&args.model)?;
+            let segmenter = crate::shipped::ModelSource::from_option(args.model.as_deref()).load()?;
             let t = Instant::now();
             let s = segmenter.segment(&points, &sensor, 1, &|_| {}, &cancel)?;
             println!("| {name} | {} | segmentation ({} tiles, {} instances) | {:.2} |", points.len(), s.tiles, s.instances, t.elapsed().as_secs_f64());
@@ -162,13 +164,13 @@ pub fn run(args: DetectBench) -> Result<()> {
         #[cfg(not(feature = "learn"))]
         bail!("this build has no network (feature `learn`)");
     }
-    let catalog = Catalog::load(&args.catalog)?;
-    let segmentation = if args.model.join("model.bpk").is_file() { Segmentation::Network(args.model.clone()) } else { Segmentation::Classical(RegionGrowing::default()) };
+    let catalog = crate::shipped::load_catalog(Some(&args.catalog))?;
+    let segmentation = if args.classical { Segmentation::Classical(RegionGrowing::default()) } else { Segmentation::Network(crate::shipped::ModelSource::from_option(args.model.as_deref())) };
     let options = DetectOptions {
         segmentation,
         types: Some(args.types.clone()),
         screen_types: false,
-        model_cache: args.cache.clone().unwrap_or_else(super::fit::default_cache_dir),
+        model_cache: args.cache.clone().unwrap_or_else(crate::pose::batch::default_cache_dir),
         seed: 1,
         min_points: 50,
         refine: Some(RefineParams::default()),

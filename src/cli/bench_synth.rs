@@ -1,7 +1,6 @@
 //! `blockscan bench synth`: time per stage of synthetic scenes, throughput of a
 //! training set, and density / noise measured back from the written files.
 
-use crate::catalog::Catalog;
 use crate::synth::check::{SensorCheck, check_scene};
 use crate::synth::write::{WriteOptions, write_scene};
 use crate::synth::{Placement, SynthConfig, make_scene};
@@ -50,7 +49,7 @@ struct SceneTiming {
 
 /// Runs the benchmark.
 pub fn run(o: Options) -> Result<()> {
-    let catalog = Catalog::load(&o.catalog)?;
+    let catalog = crate::shipped::load_catalog(Some(&o.catalog))?;
     let tmp;
     let dir = match &o.keep {
         Some(d) => {

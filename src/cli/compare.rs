@@ -47,7 +47,7 @@ pub struct CompareArgs {
     /// The later plan (JSON or CSV).
     pub after: PathBuf,
     /// Block catalog, for each type's size, centre and symmetry (default: the before plan's
-    /// `catalog`, relative to its folder; else assets/blocks/catalog.toml).
+    /// `catalog`, relative to its folder; else the catalog built into blockscan).
     #[arg(long)]
     pub catalog: Option<PathBuf>,
     /// The change file to write (blockscan-change/1 JSON).
@@ -93,7 +93,7 @@ fn load_plan(path: &Path, role: &str) -> Result<Plan> {
 /// default (the same rule as `blockscan eval`). The one place `compare` finds its catalog.
 fn load_catalog(given: Option<&Path>, before_file: &Path, before: &Plan) -> Result<Catalog> {
     let path = super::eval::catalog_path(given, before_file, before);
-    Catalog::load(&path).with_context(|| format!("loading the block catalog {}", path.display()))
+    crate::shipped::load_catalog(Some(&path)).with_context(|| format!("loading the block catalog {}", path.display()))
 }
 
 /// Runs `blockscan compare`.

@@ -1,6 +1,7 @@
 //! `blockscan convert IN... --out OUT`: merge clouds into one scene and write PLY, LAS or LAZ.
 
-use super::{parse_inputs, sensor_arg};
+use super::sensor_arg;
+use crate::cloud::parse_inputs;
 use crate::cloud::{write_las, write_ply, Cloud, Field, FieldValues, Format, Scene, Sensor, SensorSource};
 use anyhow::{bail, Result};
 use std::path::PathBuf;
@@ -70,12 +71,7 @@ pub fn merge(scene: &Scene) -> Cloud {
 /// Tells the user which sensor each file was taken as, and why.
 pub fn report_sensors(scene: &Scene, sources: &[SensorSource]) {
     for (cloud, source) in scene.clouds.iter().zip(sources) {
-        let why = match source {
-            SensorSource::Given => "given",
-            SensorSource::Guessed => "guessed from the file name",
-            SensorSource::Default => "not given and not guessable from the name; tag it uav:FILE or mbes:FILE",
-        };
-        eprintln!("{}: {} points, sensor {} ({why})", cloud.path.display(), cloud.len(), cloud.sensor);
+        eprintln!("{}: {} points, sensor {} ({})", cloud.path.display(), cloud.len(), cloud.sensor, source.describe());
     }
 }
 

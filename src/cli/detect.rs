@@ -1,13 +1,14 @@
 //! `blockscan detect FILES... --out plan.json`: the whole job — segmentation, pose and
 //! type per block — with a progress bar per stage and a closing table.
 
-use super::fit::default_cache_dir;
-use super::{parse_inputs, sensor_arg};
-use crate::catalog::Catalog;
+use crate::pose::batch::default_cache_dir;
+use super::sensor_arg;
+use crate::cloud::parse_inputs;
 use crate::cloud::{Cloud, Field, FieldValues, Scene, Sensor, write_ply};
 use crate::pipeline::refine::RefineParams;
 use crate::pipeline::{DetectOptions, Segmentation, Stage, detect};
 use crate::plan::write_plan;
+use crate::shipped::{ModelSource, Provenance, load_catalog};
 use crate::segment::classical::RegionGrowing;
 use anyhow::Result;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
@@ -25,9 +26,9 @@ pub struct DetectArgs {
     /// Sensor of every file (else from the prefix, the `sensor` field or the file name).
     #[arg(long, value_parser = sensor_arg)]
     pub sensor: Option<Sensor>,
-    /// Block catalog.
-    #[arg(long, default_value = "assets/blocks/catalog.toml")]
-    pub catalog: PathBuf,
+    /// Block catalog (TOML); default: the catalog built into blockscan.
+    #[arg(long)]
+    pub catalog: Option<PathBuf>,
     /// Candidate types, comma-separated (default: the catalog's types found on the largest
     /// segments, see `--all-types`).
     #[arg(long, value_delimiter = ',')]
@@ -42,8 +43,8 @@ pub struct DetectArgs {
     /// Also write the labelled cloud: input points with `instance` = plan block id (−1 none).
     #[arg(long)]
     pub labels: Option<PathBuf>,
-    /// Segmentation model folder (default: assets/models/segment when it holds a trained
-    /// model, else the classical baseline, with a note).
+    /// Segmentation model folder (`train`'s output); default: the network built into
+    /// blockscan. A model that cannot be loaded is an error.
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// Use the classical baseline (region growing on normals) instead of the network.
@@ -77,8 +78,8 @@ pub struct DetectArgs {
     pub runs: u16,
 }
 
-/// The segmentation asked for: `--segments-from FIELD`, `--classical`, `--model DIR`, the
-/// shipped model, or (none shipped) the classical baseline.
+/// The segmentation asked for: `--segments-from FIELD`, `--classical`, `--model DIR`, or
+/// the built-in network.
 fn segmentation(args: &DetectArgs) -> Segmentation {
     if let Some(field) = &args.segments_from {
         return Segmentation::Field(field.clone());
@@ -86,20 +87,8 @@ fn segmentation(args: &DetectArgs) -> Segmentation {
     if args.classical {
         return Segmentation::Classical(RegionGrowing::default());
     }
-    if let Some(dir) = &args.model {
-        return Segmentation::Network(dir.clone());
-    }
-    let shipped = PathBuf::from(DEFAULT_MODEL);
-    if shipped.join("model.bpk").is_file() {
-        Segmentation::Network(shipped)
-    } else {
-        eprintln!("note: no trained network in {DEFAULT_MODEL}; segmenting with the classical baseline (region growing)");
-        Segmentation::Classical(RegionGrowing::default())
-    }
+    Segmentation::Network(ModelSource::from_option(args.model.as_deref()))
 }
-
-/// Where the shipped segmentation model lives (relative to the working directory).
-pub const DEFAULT_MODEL: &str = "assets/models/segment";
 
 /// Runs `blockscan detect`.
 pub fn run(args: DetectArgs) -> Result<()> {
@@ -107,9 +96,14 @@ pub fn run(args: DetectArgs) -> Result<()> {
     let inputs = parse_inputs(&args.files, args.sensor);
     let (scene, _) = Scene::read(&inputs)?;
     let read_s = started.elapsed().as_secs_f64();
-    let catalog = Catalog::load(&args.catalog)?;
+    let catalog = load_catalog(args.catalog.as_deref())?;
+    let segmentation = segmentation(&args);
+    let provenance = Provenance::of(&catalog, match &segmentation {
+        Segmentation::Network(m) => Some(m),
+        _ => None,
+    })?;
     let options = DetectOptions {
-        segmentation: segmentation(&args),
+        segmentation,
         types: args.types.clone(),
         screen_types: !args.all_types,
         model_cache: args.cache.clone().unwrap_or_else(default_cache_dir),
@@ -133,7 +127,7 @@ pub fn run(args: DetectArgs) -> Result<()> {
         bar.set_position((f.clamp(0.0, 1.0) * 1000.0) as u64);
     };
     let cancel = AtomicBool::new(false);
-    let found = detect(&scene, &catalog, &args.catalog.display().to_string(), &options, &progress, &cancel)?;
+    let found = detect(&scene, &catalog, &catalog.path.display().to_string(), &options, &progress, &cancel)?;
     seg_bar.finish_and_clear();
     pose_bar.finish_and_clear();
     refine_bar.finish_and_clear();
@@ -166,6 +160,7 @@ pub fn run(args: DetectArgs) -> Result<()> {
         found.skipped.len(),
         args.out.display()
     );
+    println!("{}", provenance.line());
     if let Some(screen) = &found.screen {
         println!("{}", screen.summary("--types or --all-types to choose"));
     }

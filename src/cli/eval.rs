@@ -1,15 +1,12 @@
 //! `blockscan eval --truth T.json --plan P.json`: compare a plan with a truth plan —
 //! segmentation, detection, pose errors, type accuracy and fit (see [`crate::eval`]).
 
-use crate::catalog::Catalog;
-use crate::cloud::{Cloud, FieldValues, read_cloud};
+use crate::cloud::{instance_ids, read_cloud};
 use crate::eval::{self, EvalOptions, ErrorStats, LabelledPoints, Report};
 use crate::plan::{Plan, read_plan, read_plan_csv};
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
 
-/// The catalog used when neither `--catalog` nor the truth plan names one.
-pub const DEFAULT_CATALOG: &str = "assets/blocks/catalog.toml";
 /// Points of the two label clouds may differ by this much (m) and still count as the same.
 const SAME_POINT_M: f64 = 1e-3;
 
@@ -23,7 +20,7 @@ pub struct EvalArgs {
     #[arg(long)]
     pub plan: PathBuf,
     /// Block catalog (default: the truth plan's `catalog`, relative to the truth file's
-    /// folder; else assets/blocks/catalog.toml in the working directory).
+    /// folder; else the catalog built into blockscan).
     #[arg(long)]
     pub catalog: Option<PathBuf>,
     /// Labelled cloud of the evaluated plan (a per-point instance id = block id, -1 none).
@@ -52,13 +49,16 @@ fn load_plan(path: &Path) -> Result<Plan> {
 }
 
 /// The catalog to use: `--catalog`, else the truth plan's `catalog` (relative to the truth
-/// file's folder; or to the working directory when only that exists), else [`DEFAULT_CATALOG`].
+/// file's folder; or to the working directory when only that exists), else the built-in one.
 pub fn catalog_path(given: Option<&Path>, truth_file: &Path, truth: &Plan) -> PathBuf {
     if let Some(p) = given {
         return p.to_path_buf();
     }
     if !truth.catalog.trim().is_empty() {
         let p = PathBuf::from(truth.catalog.trim());
+        if crate::shipped::is_builtin_catalog(&p) {
+            return p;
+        }
         if p.is_absolute() {
             return p;
         }
@@ -66,26 +66,7 @@ pub fn catalog_path(given: Option<&Path>, truth_file: &Path, truth: &Plan) -> Pa
         // A path written relative to the working directory of the tool that made the plan.
         return if !beside.is_file() && p.is_file() { p } else { beside };
     }
-    PathBuf::from(DEFAULT_CATALOG)
-}
-
-/// The integer ids of field `name` in `cloud` (floats must be whole numbers).
-pub(crate) fn instance_ids(cloud: &Cloud, path: &Path, name: &str) -> Result<Vec<i32>> {
-    let Some(field) = cloud.field(name) else {
-        bail!("{}: no per-point field {name:?} (fields: {})", path.display(), cloud.field_names().join(" "));
-    };
-    let whole = |i: usize, v: f64| -> Result<i32> {
-        if v.fract() == 0.0 && v >= f64::from(i32::MIN) && v <= f64::from(i32::MAX) {
-            Ok(v as i32)
-        } else {
-            bail!("{}: point {i}: field {name:?} is {v}, not an instance id", path.display())
-        }
-    };
-    match &field.values {
-        FieldValues::Int(v) => Ok(v.clone()),
-        FieldValues::Float(v) => v.iter().enumerate().map(|(i, &x)| whole(i, f64::from(x))).collect(),
-        FieldValues::Double(v) => v.iter().enumerate().map(|(i, &x)| whole(i, x)).collect(),
-    }
+    PathBuf::from(crate::shipped::CATALOG_NAME)
 }
 
 /// What the labelled clouds hold.
@@ -123,7 +104,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let truth = load_plan(&args.truth)?;
     let plan = load_plan(&args.plan)?;
     let catalog_file = catalog_path(args.catalog.as_deref(), &args.truth, &truth);
-    let catalog = Catalog::load(&catalog_file).context("loading the block catalog")?;
+    let catalog = crate::shipped::load_catalog(Some(&catalog_file)).context("loading the block catalog")?;
     let loaded = match &args.labels {
         Some(l) => Some(load_labels(&args, l)?),
         None => None,

@@ -63,7 +63,7 @@ fn parse_size(s: &str) -> Result<[f32; 2]> {
 /// Runs `blockscan gui`.
 pub fn run(a: GuiArgs) -> Result<()> {
     let open = OpenOptions {
-        clouds: super::parse_inputs(&a.open, None),
+        clouds: crate::cloud::parse_inputs(&a.open, None),
         catalog: a.catalog.clone(),
         plan: a.plan.clone(),
         session: a.session.clone(),

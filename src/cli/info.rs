@@ -1,4 +1,5 @@
-//! `blockscan info FILE...`: format, point count, bounds, fields and density per file.
+//! `blockscan info [FILE...]`: format, point count, bounds, fields and density per file,
+//! and which block catalog and segmentation network `detect` would use (name and hash).
 
 use crate::cloud::{plan_density, read_cloud, Sensor};
 use anyhow::Result;
@@ -9,8 +10,13 @@ use std::path::PathBuf;
 #[derive(clap::Args, Debug)]
 pub struct InfoArgs {
     /// Point-cloud files (PLY, LAS, LAZ, XYZ/TXT/CSV).
-    #[arg(required = true)]
     pub files: Vec<PathBuf>,
+    /// Block catalog to describe (default: the built-in one).
+    #[arg(long)]
+    pub catalog: Option<PathBuf>,
+    /// Segmentation model folder to describe (default: the built-in network).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -67,10 +73,16 @@ pub fn describe(files: &[PathBuf]) -> Result<Vec<FileInfo>> {
 /// Runs `blockscan info`.
 pub fn run(args: InfoArgs) -> Result<()> {
     let infos = describe(&args.files)?;
+    let catalog = crate::shipped::load_catalog(args.catalog.as_deref())?;
+    let model = crate::shipped::ModelSource::from_option(args.model.as_deref());
+    let provenance = crate::shipped::Provenance::of(&catalog, Some(&model))?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "files": infos }))?);
+        let json = serde_json::json!({ "version": env!("CARGO_PKG_VERSION"), "defaults": provenance, "files": infos });
+        println!("{}", serde_json::to_string_pretty(&json)?);
         return Ok(());
     }
+    println!("blockscan {}: {}", env!("CARGO_PKG_VERSION"), provenance.line());
+    println!("  types    {}", provenance.catalog_types.join(" "));
     for i in &infos {
         println!("{}", i.path);
         println!("  format   {}", i.format);

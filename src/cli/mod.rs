@@ -21,26 +21,7 @@ pub mod segment;
 #[cfg(feature = "learn")]
 pub mod train;
 
-use crate::cloud::{Input, Sensor};
-use std::path::PathBuf;
-
-/// Input files with an optional sensor each: `--sensor` applies to all files, or
-/// a file can be written `uav:PATH` / `mbes:PATH` / `other:PATH`.
-pub fn parse_inputs(files: &[PathBuf], sensor: Option<Sensor>) -> Vec<Input> {
-    files
-        .iter()
-        .map(|f| {
-            let s = f.to_string_lossy();
-            if let Some((prefix, rest)) = s.split_once(':')
-                && let Some(tagged) = Sensor::parse(prefix)
-                && !rest.is_empty()
-            {
-                return Input { path: PathBuf::from(rest), sensor: Some(tagged) };
-            }
-            Input { path: f.clone(), sensor }
-        })
-        .collect()
-}
+use crate::cloud::Sensor;
 
 /// Parses `--sensor` values for clap.
 pub fn sensor_arg(s: &str) -> Result<Sensor, String> {

@@ -51,7 +51,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         .and_then(|(a, b)| Some((a.parse::<u32>().ok()?, b.parse::<u32>().ok()?)))
         .filter(|(a, b)| (16..=8192).contains(a) && (16..=8192).contains(b))
         .with_context(|| format!("--size wants WxH between 16 and 8192, got {:?}", args.size))?;
-    let inputs = super::parse_inputs(&args.files, None);
+    let inputs = crate::cloud::parse_inputs(&args.files, None);
     let (scene, _) = Scene::read(&inputs)?;
     let (mut points, mut colors) = (Vec::new(), Vec::new());
     let b = scene.bounds();

@@ -4,7 +4,6 @@
 
 use crate::cloud::{Cloud, Field, FieldValues, Scene, Sensor, write_ply};
 use crate::eval::segmentation::evaluate_segmentation;
-use crate::segment::infer::Segmenter;
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -17,9 +16,9 @@ pub struct SegmentArgs {
     /// Cloud files (`uav:`/`mbes:` prefixes as elsewhere).
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
-    /// Model folder (config.json + model.bpk).
-    #[arg(long, default_value = "assets/models/segment")]
-    pub model: PathBuf,
+    /// Model folder (config.json + model.bpk); default: the network built into blockscan.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
     /// Labelled cloud to write: the input points with `instance` (−1 none) and, when the
     /// input had truth labels, `truth_instance`; `block` is the network's block (1) / ground (0) call.
     #[arg(long)]
@@ -37,11 +36,11 @@ pub struct SegmentArgs {
 
 /// Runs `blockscan segment`.
 pub fn run(args: SegmentArgs) -> Result<()> {
-    let mut segmenter = Segmenter::load(&args.model)?;
+    let mut segmenter = crate::shipped::ModelSource::from_option(args.model.as_deref()).load()?;
     if let Some(c) = args.clustering {
         segmenter.config.clustering = c;
     }
-    let inputs = super::parse_inputs(&args.files, None);
+    let inputs = crate::cloud::parse_inputs(&args.files, None);
     let (scene, _) = Scene::read(&inputs)?;
     let mut points = Vec::new();
     let mut sensor = Vec::new();

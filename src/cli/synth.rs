@@ -1,7 +1,6 @@
 //! `blockscan synth`: synthetic breakwater scenes (physics stacking + UAV/MBES
 //! simulation) with truth plans and a manifest, for training and evaluation.
 
-use crate::catalog::Catalog;
 use crate::synth::write::{Manifest, MANIFEST_FORMAT, WriteOptions, write_manifest, write_scene};
 use crate::synth::{Layout, Placement, SensorProfile, Sensors, SynthConfig, make_scene};
 use anyhow::{Context, Result, bail};
@@ -16,8 +15,8 @@ pub struct SynthArgs {
     /// Output folder (created if missing).
     #[arg(long)]
     pub out: PathBuf,
-    /// Block catalog.
-    #[arg(long, default_value = "assets/blocks/catalog.toml")]
+    /// Block catalog (TOML); `built-in`: the catalog built into blockscan.
+    #[arg(long, default_value = crate::shipped::CATALOG_NAME)]
     pub catalog: PathBuf,
     /// Block types and optional relative frequencies: `TP4,TP8` or `TP4:3,TP8:1`.
     #[arg(long, default_value = "TP4,TP8")]
@@ -191,7 +190,7 @@ pub fn run(args: SynthArgs) -> Result<()> {
     if args.scenes == 0 {
         bail!("--scenes must be at least 1");
     }
-    let catalog = Catalog::load(&args.catalog)?;
+    let catalog = crate::shipped::load_catalog(Some(&args.catalog))?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let cref = catalog_ref(&args.catalog, &args.out);
     let origin = DVec3::from_array(config.origin);

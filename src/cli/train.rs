@@ -110,8 +110,9 @@ pub fn run(args: TrainArgs) -> Result<()> {
 /// Mean height of the block types the set's truth plans use, from its catalog.
 fn mean_height(manifest: &std::path::Path) -> Result<f64> {
     let (m, base) = crate::synth::write::read_manifest(manifest)?;
-    let catalog_path = if std::path::Path::new(&m.catalog).is_absolute() { PathBuf::from(&m.catalog) } else { base.join(&m.catalog) };
-    let catalog = crate::catalog::Catalog::load(&catalog_path)?;
+    let named = std::path::Path::new(&m.catalog);
+    let catalog_path = if named.is_absolute() || crate::shipped::is_builtin_catalog(named) { PathBuf::from(&m.catalog) } else { base.join(&m.catalog) };
+    let catalog = crate::shipped::load_catalog(Some(&catalog_path))?;
     let (mut sum, mut w) = (0.0, 0.0);
     for (name, weight) in &m.config.types {
         if let Some(t) = catalog.get(name) {

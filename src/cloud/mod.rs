@@ -328,6 +328,17 @@ pub enum SensorSource {
     Default,
 }
 
+impl SensorSource {
+    /// Why a file has its sensor, in words for messages.
+    pub fn describe(self) -> &'static str {
+        match self {
+            SensorSource::Given => "given",
+            SensorSource::Guessed => "guessed from the file name",
+            SensorSource::Default => "not given and not guessable from the name; tag it uav:FILE or mbes:FILE",
+        }
+    }
+}
+
 /// One input file with its sensor, for [`Scene::read`].
 #[derive(Clone, Debug)]
 pub struct Input {
@@ -473,3 +484,42 @@ impl PointsBuilder {
         };
     }
 }
+
+/// Input files with an optional sensor each: `--sensor` applies to all files, or
+/// a file can be written `uav:PATH` / `mbes:PATH` / `other:PATH`.
+pub fn parse_inputs(files: &[PathBuf], sensor: Option<Sensor>) -> Vec<Input> {
+    files
+        .iter()
+        .map(|f| {
+            let s = f.to_string_lossy();
+            if let Some((prefix, rest)) = s.split_once(':')
+                && let Some(tagged) = Sensor::parse(prefix)
+                && !rest.is_empty()
+            {
+                return Input { path: PathBuf::from(rest), sensor: Some(tagged) };
+            }
+            Input { path: f.clone(), sensor }
+        })
+        .collect()
+}
+
+
+/// The integer ids of field `name` in `cloud` (floats must be whole numbers).
+pub fn instance_ids(cloud: &Cloud, path: &Path, name: &str) -> anyhow::Result<Vec<i32>> {
+    let Some(field) = cloud.field(name) else {
+        anyhow::bail!("{}: no per-point field {name:?} (fields: {})", path.display(), cloud.field_names().join(" "));
+    };
+    let whole = |i: usize, v: f64| -> anyhow::Result<i32> {
+        if v.fract() == 0.0 && v >= f64::from(i32::MIN) && v <= f64::from(i32::MAX) {
+            Ok(v as i32)
+        } else {
+            anyhow::bail!("{}: point {i}: field {name:?} is {v}, not an instance id", path.display())
+        }
+    };
+    match &field.values {
+        FieldValues::Int(v) => Ok(v.clone()),
+        FieldValues::Float(v) => v.iter().enumerate().map(|(i, &x)| whole(i, f64::from(x))).collect(),
+        FieldValues::Double(v) => v.iter().enumerate().map(|(i, &x)| whole(i, x)).collect(),
+    }
+}
+

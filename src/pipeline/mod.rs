@@ -11,7 +11,7 @@ pub mod screen;
 pub mod snap;
 
 use crate::catalog::Catalog;
-use crate::cli::fit::{FitOptions, Segment, block_of, fit_all, load_models};
+use crate::pose::batch::{FitOptions, Segment, fit_all, load_models};
 use crate::cloud::{Scene, Sensor};
 use crate::plan::Plan;
 use crate::pose::ModelParams;
@@ -26,8 +26,8 @@ use std::time::{Duration, Instant};
 /// How segments are found.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Segmentation {
-    /// The trained network in this model folder.
-    Network(PathBuf),
+    /// A trained network: the built-in one or a model folder.
+    Network(crate::shipped::ModelSource),
     /// Region growing on normals (the classical baseline).
     Classical(RegionGrowing),
     /// The clouds' own per-point instance ids in this field: a segmentation made elsewhere
@@ -50,6 +50,17 @@ pub fn plausible(fit: &crate::pose::SegmentFit, points: &[Vec3], catalog: &Catal
         return Err(format!("best fit {} has fitness {:.2} at {:.2} m from the points", w.type_name, w.scores.fitness, off));
     }
     Ok(())
+}
+
+/// The plan block of a segment's fit (`origin`: the scene origin the points are relative to).
+pub fn block_of(id: i32, fit: &crate::pose::SegmentFit, origin: glam::DVec3) -> crate::plan::Block {
+    let w = fit.winner();
+    let mut b = crate::plan::Block::new(id.max(0) as u32, w.type_name.clone(), origin + w.position, w.rotation);
+    b.fitness = w.scores.fitness;
+    b.rmse = w.scores.rmse;
+    b.points = fit.points as u64;
+    b.scores = fit.fits.iter().map(|f| (f.type_name.clone(), f.scores.score)).collect();
+    b
 }
 
 /// Options of [`detect`].
@@ -284,7 +295,7 @@ pub fn detect(
         Segmentation::Network(dir) => {
             #[cfg(feature = "learn")]
             {
-                let mut loaded = crate::segment::infer::Segmenter::load(dir)?;
+                let mut loaded = dir.load()?;
                 if let Some(c) = options.clustering {
                     loaded.config.clustering = c;
                 }
@@ -294,7 +305,7 @@ pub fn detect(
             }
             #[cfg(not(feature = "learn"))]
             {
-                bail!("{}: this build has no network segmentation (feature `learn`); use the classical baseline", dir.display())
+                bail!("{}: this build has no network segmentation (feature `learn`); use the classical baseline (--classical)", dir.name())
             }
         }
         Segmentation::Classical(params) => {
@@ -304,7 +315,7 @@ pub fn detect(
         Segmentation::Field(name) => {
             let mut labels = Vec::with_capacity(points.len());
             for c in &scene.clouds {
-                labels.extend(crate::cli::eval::instance_ids(c, &c.path, name)?);
+                labels.extend(crate::cloud::instance_ids(c, &c.path, name)?);
             }
             let foreground: Vec<bool> = labels.iter().map(|&l| l >= 0).collect();
             (labels, Some(foreground))

@@ -15,7 +15,7 @@
 //! stays. A type used for only a few blocks of a section is missed this way: name the
 //! types (`--types`, the app's Block types menu) or turn screening off (`--all-types`).
 
-use crate::cli::fit::{FitOptions, Segment, fit_all};
+use crate::pose::batch::{FitOptions, Segment, fit_all};
 use crate::pose::PoseModel;
 
 /// At most this many segments are screened.

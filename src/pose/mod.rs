@@ -23,6 +23,7 @@
 //! precise. Results are `world_from_block`. Determinism: the only random choice (which
 //! points are voting references) is drawn from the given seed.
 
+pub mod batch;
 pub mod classify;
 pub mod closest_grid;
 pub mod cluster;

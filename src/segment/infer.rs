@@ -71,15 +71,23 @@ pub const MIN_INSTANCE_POINTS: usize = 30;
 pub fn load_model_dir(dir: &Path, device: &Device) -> Result<(SegmentConfig, SegmentNet)> {
     let cfg_path = dir.join(CONFIG_FILE);
     let text = std::fs::read_to_string(&cfg_path).with_context(|| format!("reading {}", cfg_path.display()))?;
-    let config: SegmentConfig = serde_json::from_str(&text).with_context(|| format!("{}: not a model config", cfg_path.display()))?;
     let weights = dir.join(WEIGHTS_FILE);
     if !weights.exists() {
         bail!("{}: no weights (train a model with `blockscan train`)", weights.display());
     }
-    let record = burn::store::ModuleRecord::load(&weights).map_err(|e| anyhow::anyhow!("{}: {e:?}", weights.display()))?;
+    let bytes = std::fs::read(&weights).with_context(|| format!("reading {}", weights.display()))?;
+    load_model_bytes(&text, &cfg_path, bytes, &weights, device)
+}
+
+/// A model from its config text and weight bytes (`config_name`, `weights_name`: where they
+/// came from, for messages), on `device`.
+pub fn load_model_bytes(config: &str, config_name: &Path, weights: Vec<u8>, weights_name: &Path, device: &Device) -> Result<(SegmentConfig, SegmentNet)> {
+    let config: SegmentConfig = serde_json::from_str(config).with_context(|| format!("{}: not a model config", config_name.display()))?;
+    let record = burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(weights))
+        .map_err(|e| anyhow::anyhow!("{}: {e:?}", weights_name.display()))?;
     let model = SegmentNet::new(&config, device)
         .try_load_record(record)
-        .map_err(|e| anyhow::anyhow!("{}: weights do not fit the config: {e:?}", weights.display()))?;
+        .map_err(|e| anyhow::anyhow!("{}: weights do not fit the config: {e:?}", weights_name.display()))?;
     Ok((config, model))
 }
 
@@ -88,6 +96,13 @@ impl Segmenter {
     pub fn load(dir: &Path) -> Result<Segmenter> {
         let device = Device::flex();
         let (config, model) = load_model_dir(dir, &device)?;
+        Ok(Segmenter { config, model, device })
+    }
+
+    /// Loads a model from its config text and weight bytes (names for messages).
+    pub fn from_bytes(config: &str, config_name: &Path, weights: Vec<u8>, weights_name: &Path) -> Result<Segmenter> {
+        let device = Device::flex();
+        let (config, model) = load_model_bytes(config, config_name, weights, weights_name, &device)?;
         Ok(Segmenter { config, model, device })
     }
 
