@@ -23,9 +23,8 @@ pub const REFERENCE_POINTS: u64 = 300;
 pub const REFERENCE_SENSOR_SHARE: f64 = 0.8;
 /// A sensor's scale needs at least this many such blocks.
 pub const REFERENCE_BLOCKS: usize = 5;
-/// Only blocks with at least this share of MBES soundings are judged. UAV fits are
-/// tight, and right blocks at the waterline, seen partly by each sensor, reached 2.2 × the
-/// mixed scale on the development scenes, where wrong UAV-mostly fits are rare.
+/// Only blocks with at least this share of MBES soundings are judged (UAV fits are tight;
+/// blocks at the waterline, seen partly by each sensor, fit more loosely).
 pub const JUDGED_MBES_SHARE: f64 = 0.5;
 
 fn median(mut v: Vec<f64>) -> Option<f64> {

@@ -98,9 +98,7 @@ pub fn run_seed(seed: u64, run: usize) -> u64 {
 /// Where [`DetectOptions::runs`] is more than 1, the first run's blocks that keep at least
 /// this many points are settled: the later runs take them over as they are and spend
 /// their pose and refinement work on the rest of the survey (the other segments, the
-/// leftovers, the balls around the less well seen blocks). Three runs of the 36 MBES
-/// development scenes agreed on 87 % of the blocks, those with about 1,000 points on
-/// average; the blocks they disagreed on had about 230.
+/// leftovers, the balls around the less well seen blocks) (points).
 pub const SETTLED_POINTS: usize = 400;
 
 /// The blocks of a run's result that keep at least `min_points` points, and their ids.

@@ -40,9 +40,7 @@ fn untaken_evidence(survey: &Survey, j: &Judged, taken: &[bool], p: &RefineParam
 /// `seeds` (the points later rounds may seed balls from) loses the points of fits found to
 /// be ground (flat), so that later rounds do not seed balls there; blocks are judged by
 /// the segmentation's own call, `foreground`, which no wrong fit changes: a flat wrong fit
-/// on part of a block used to take the block's points out of the judgement too, and the
-/// block's right pose then failed as too little called block (MBES development sets:
-/// detection 95.6 / 86.6 → 95.4 / 87.4 %).
+/// on part of a block would otherwise take the block's points out of the judgement too.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn assign(
     survey: &Survey,

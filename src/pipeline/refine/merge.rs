@@ -20,9 +20,8 @@ pub struct MergeRule {
 }
 
 impl MergeRule {
-    /// The rule for `runs` runs: a majority of them, or one run with 200 points (chosen on
-    /// plans merged offline; in `detect` on the 36 MBES development scenes, three runs:
-    /// detection 95.7 / 86.2 % → 96.6 / 86.9, and 95.0 / 89.1 with [`MERGED_MIN_THICKNESS_REL`](super::MERGED_MIN_THICKNESS_REL)).
+    /// The rule for `runs` runs: blocks within 0.5 m in a majority of them, or in one run
+    /// with 200 points.
     pub fn majority(runs: usize) -> MergeRule {
         MergeRule { match_m: 0.5, min_votes: runs / 2 + 1, alone_min_points: 200 }
     }

@@ -1,42 +1,35 @@
 //! The tolerances and switches of refinement.
 
-/// Tolerances of refinement.
+/// Tolerances and switches of refinement. Shares are fractions (0–1); `_m` values are
+/// metres; `_rel` values are multiples of a block's diameter. How each default was chosen is
+/// in docs/experiments.md.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RefineParams {
     /// A UAV point within this distance of a posed surface is explained by it (m).
     pub uav_tolerance_m: f32,
-    /// Likewise for MBES points (noisier, growing with depth).
+    /// Likewise for MBES points (m).
     pub mbes_tolerance_m: f32,
-    /// A block whose explained points are more than this share already taken by better
-    /// blocks is a duplicate.
+    /// A block whose explained points are more than this share already taken by blocks
+    /// accepted before it is a duplicate and is dropped.
     pub duplicate_share: f32,
     /// Blocks keeping fewer points are dropped; segments with fewer unexplained points are
-    /// not refitted.
+    /// not refitted (points).
     pub min_points: usize,
     /// A block with more survey points inside its solid than this share of its explained
-    /// points (and more than 3) is wrong (sunk into the ground, or spanning blocks).
+    /// points (and more than 3) is dropped.
     pub max_inside_share: f32,
     /// The first round of step 4 also fits a ball of all points around every accepted
-    /// block (more rounds of it gained nothing on the held-out scenes).
+    /// block.
     pub rehypothesise: bool,
     /// … when more than this share of the foreground points around the block is
     /// unexplained.
     pub rehypothesise_unexplained: f32,
-    /// … and always around blocks whose surroundings are mostly MBES soundings: a
-    /// top-only, noisy view of a block is often fitted by a wrong pose that still explains
-    /// most points around it (MBES development sets, with the evidence re-type: segmentation
-    /// precision +0.7 / +1.1, recall +1.3 / +1.3).
+    /// … and always around blocks whose surroundings are mostly MBES soundings.
     pub rehypothesise_mbes: bool,
-    /// Around each block whose type has a bigger one in its family, the
-    /// round of step 4 after the block is accepted also fits a ball of the largest type's
-    /// reach of the points the block or no block explains, and a bigger type's fit there
-    /// replaces the block when the survey says more for it ([`bigger_fit`](super::bigger::bigger_fit)): a big block
-    /// seen in part is often fitted as a small one placed wrongly, from which re-typing
-    /// cannot reach the right pose (MBES development sets: detection +1.6 / +0.3 and
-    /// +2.7 / +0.9, type accuracy +0.6 and +1.9 %). Until the eighteenth round only blocks
-    /// seen mostly by MBES had it; at the waterline a TP4 on a TP8 is seen mostly by UAV
-    /// (right / false, --seed 1: MBES pool 1,544 / 48 → 1,546 / 46, dev sets 9101–9107
-    /// 1,439 / 12 → 1,440 / 11, for about 1 s more on a 100,000-point armour region).
+    /// Around each block whose type has a bigger one in its family, the round of step 4
+    /// after the block is accepted also fits a ball of the largest type's reach, and a
+    /// bigger type's fit there replaces the block when the survey says more for it
+    /// ([`bigger_fit`](super::bigger::bigger_fit)).
     pub rehypothesise_bigger: bool,
     /// After the last round, a block seen mostly by MBES is turned half a step about a
     /// symmetry axis of its type where that explains its points as well and runs clearly
@@ -44,9 +37,8 @@ pub struct RefineParams {
     pub untangle: bool,
     /// Polished blocks may change type ([`retype`](super::retype::retype)).
     pub retype: bool,
-    /// … each candidate type tried also from the block's pose scaled about the centroid of
-    /// the points it explains, not only about its origin (MBES development sets, detection
-    /// 95.4 / 87.0 → 96.7 / 87.0, type accuracy 96.1 → 96.8 %).
+    /// … each candidate type is tried also from the block's pose scaled about the centroid
+    /// of the points it explains, not only about its origin.
     pub retype_about_seen: bool,
     /// How unexplained points are grouped into the pieces that seed step 4's balls.
     pub leftover_seeds: LeftoverSeeds,
@@ -54,69 +46,53 @@ pub struct RefineParams {
     pub component_link_m: f32,
     /// Rounds of fitting leftovers (step 4).
     pub leftover_rounds: usize,
-    /// A ball of step 4 with fewer unexplained foreground points is not fitted (an MBES
-    /// block often shows only 80–150 soundings).
+    /// A ball of step 4 with fewer unexplained foreground points is not fitted (points).
     pub min_ball_points: usize,
     /// Pieces of unexplained points (per component and plan cell) with fewer points seed no
-    /// ball (a sparsely seen block spreads over several cells).
+    /// ball (points).
     pub min_piece_points: usize,
-    /// A block with more than this share of its surface in observed free space is wrong.
+    /// A block with more than this share of its surface in observed free space is dropped.
     pub max_free_space: f32,
-    /// A block whose explained points lie this close to one plane (RMS distance, × the
-    /// block's diameter, see [`Self::flatness_by_family`]) is ground: the seabed or an
-    /// underlayer fitted by part of a block's surface (armour units show no large flat
-    /// face; the thinnest right block on the held-out scenes was 3.7 % of its diameter,
-    /// ground fits 1–3 %). 0.02: on the MBES development scenes (pool and fresh set, both
-    /// seeds) 0.03 → 0.02 found 42 more blocks for 24 more false ones.
+    /// A block whose explained points lie closer than this to one plane (RMS distance,
+    /// × the diameter, see [`Self::flatness_by_family`]) is ground, not a block.
     pub min_thickness_rel: f32,
     /// A block thinner than this (× its diameter) is ground too when the segmentation
     /// calls fewer than [`Self::ground_foreground_share`] of its explained points block
-    /// points: a fit on rough seabed or underlayer is flattish and partly ground, while
-    /// right blocks with that much ground among their points were all thicker (6.8 % and
-    /// up on the development scenes).
+    /// points.
     pub ground_thickness_rel: f32,
-    /// … see [`Self::ground_thickness_rel`].
+    /// … see [`Self::ground_thickness_rel`] (share).
     pub ground_foreground_share: f32,
-    /// Height above the observed top surface that counts as free space (m), where the
-    /// top is a UAV point.
+    /// Height above the observed top surface that counts as free space where the top is a
+    /// UAV point (m).
     pub free_space_margin_m: f32,
-    /// … where the top is an MBES sounding. Infinite by default (such cells never show
-    /// free space): its beams are oblique (up to 60° off the vertical) and reach under
-    /// overhanging legs, so the highest sounding of a column can lie below a block that
-    /// is there; on the MBES held-out scenes a 0.3 m margin still dropped right poses.
+    /// … where the top is an MBES sounding (m); infinite: such cells never show free space
+    /// (oblique beams reach under overhanging legs).
     pub free_space_margin_mbes_m: f32,
     /// A block fewer of whose explained points than this share are called block points by
     /// the segmentation (its foreground) is ground.
     pub min_foreground_share: f32,
     /// A block with more than this share of its model points inside the solid of a block
     /// accepted before it (deeper than [`Self::penetration_depth_rel`]), or holding that
-    /// share of the other's, is wrong: blocks are solid, and a pose fitted to part of a
-    /// block often runs into a neighbour hidden from the sensor, where no observed point
-    /// can tell ([`mutual_penetration`](super::mutual_penetration); 1 or more turns the test off).
+    /// share of the other's, is dropped ([`mutual_penetration`](super::mutual_penetration);
+    /// 1 or more turns the test off).
     pub max_penetration: f32,
     /// … depth (× the diameter of the block entered) beyond which a point is inside.
     pub penetration_depth_rel: f32,
     /// Where the survey carries beam vectors, a point whose beam runs through a block's
-    /// solid from this many tolerances off the point on counts as inside it (the sensor
-    /// could not have seen it through the block); the first stretch is left to noise and
-    /// footprint blur.
+    /// solid from this many tolerances off the point on counts as inside it (multiples of
+    /// the sensor's tolerance).
     pub beam_start_tolerances: f32,
     /// The round of step 4 that first segments the unexplained block points afresh, where
-    /// refinement is given a segmenter ([`refine_around_settled`](super::refine_around_settled)): alone, a missed block's
-    /// points are no longer merged with its neighbours'. Round 1 — once the first balls
-    /// are in — on the four MBES development sets, two seeds: detection 96.6 / 85.2 →
-    /// 95.9 / 86.6 %, segmentation recall 87.7 → 89.5 %; rounds 0 or 1 and 2 did worse.
+    /// refinement is given a segmenter ([`refine_around_settled`](super::refine_around_settled));
+    /// `None`: never.
     pub resegment_round: Option<usize>,
-    /// A final block whose explained points lie more than this many times farther from
-    /// its surface (RMS) than the survey's well-seen blocks' of its sensors lie from
-    /// theirs is a wrong pose and goes ([`crate::pipeline::loose`]); infinite keeps all.
+    /// A final block whose explained points lie more than this many times farther from its
+    /// surface (RMS) than the survey's well-seen blocks' of its sensors lie from theirs is
+    /// dropped ([`crate::pipeline::loose`]); infinite keeps all.
     pub max_loose_rel: f32,
     /// Flatness ([`Self::min_thickness_rel`], [`Self::ground_thickness_rel`]) is judged
     /// against the diameter of the next smaller candidate type of the block's family
-    /// ([`flatness_scale`](super::flatness_scale)), not the fitted type's own: the same points are as flat
-    /// whatever type is fitted to them, and a TP8 seen by its top was dropped as ground
-    /// where a TP4 fitted to part of it was kept (MBES pool and fresh set, with a bigger-type
-    /// fit for balls from [`Self::min_points`]: 1,897 / 64 → 1,909 / 62 right / false).
+    /// ([`flatness_scale`](super::flatness_scale)), not the fitted type's own.
     pub flatness_by_family: bool,
 }
 
@@ -151,18 +127,15 @@ impl Default for RefineParams {
     }
 }
 
-/// [`RefineParams::min_thickness_rel`] where seeded runs are merged ([`merge_runs`](super::merge_runs)): the
-/// runs' agreement weeds out most ground fits, so thinner fits may be blocks (36 MBES
-/// development scenes, three runs: detection 96.6 / 86.9 % with 0.03, 95.0 / 89.1 with 0.02).
-/// One run's default is as thin now; this bounds a thicker setting.
+/// The largest [`RefineParams::min_thickness_rel`] where seeded runs are merged
+/// ([`merge_runs`](super::merge_runs)), × the diameter: the runs' agreement weeds out ground
+/// fits, so thinner fits may be blocks.
 pub const MERGED_MIN_THICKNESS_REL: f32 = 0.02;
 
-/// [`RefineParams::min_thickness_rel`] without the network's block / ground call (the
-/// classical baseline's region growing): no ground call backs the flatness test there, and 0.02 took
-/// the seabed for blocks (held-out sets 9801–9807, `--classical`, `--seed` 1: detection
-/// 86.6 / 84.9 % on armour with both sensors with 0.03, 79.0 / 84.6 with 0.02; UAV only
-/// 96.1 / 83.4 and 86.5 / 84.6; MBES mostly 93.7 / 71.2 and 83.9 / 71.2). Merged runs
-/// still thin it to [`MERGED_MIN_THICKNESS_REL`] ([`RefineParams::for_runs`]), as before.
+/// The smallest [`RefineParams::min_thickness_rel`] without the network's block / ground
+/// call (the classical baseline's region growing), × the diameter: no ground call backs the
+/// flatness test there. Merged runs still thin it to [`MERGED_MIN_THICKNESS_REL`]
+/// ([`RefineParams::for_runs`]).
 pub const NO_GROUND_CALL_MIN_THICKNESS_REL: f32 = 0.03;
 
 impl RefineParams {

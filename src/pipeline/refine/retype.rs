@@ -48,9 +48,7 @@ fn scaled_about(mut f: Fitted, anchor: DVec3, ratio: f32) -> Fitted {
 /// split by the segmentation, or seen in part by a noisy sensor) is often fitted best by
 /// a smaller type of the same family; the whole block's points say otherwise. A too-big
 /// type explains its neighbours' soundings loosely and swallows some of their surface,
-/// which the evidence weighs against it (by counts alone, half the type errors on MBES
-/// blocks of the development sets were small blocks called big; with the evidence and
-/// the MBES re-hypotheses, type accuracy there 93.6 → 95.1 % and 88.9 → 89.8 %).
+/// which the evidence weighs against it.
 pub(super) fn retype(survey: &Survey, models: &[&PoseModel], f: &mut Fitted, p: &RefineParams) {
     let Some(current) = models.get(f.model) else { return };
     let (own, own_inside) = survey.explained_and_inside(current, f.rotation(), f.position(), p);

@@ -26,8 +26,7 @@ pub fn half_turns(group: &SymmetryGroup) -> Vec<DMat3> {
 /// model points inside, summed over the blocks it enters); of several such turns, the one
 /// that enters least. A block seen from above on one leg is explained as well with its
 /// hidden legs in the gaps between where they are; its neighbours' solids tell the two
-/// apart, not its points. On the MBES development scenes most blocks whose centre was
-/// right and orientation wrong were off by 45–60° about one leg.
+/// apart, not its points.
 pub(super) fn untangle(survey: &Survey, models: &[&PoseModel], blocks: &mut [Fitted], p: &RefineParams) {
     let debug = std::env::var_os("BLOCKSCAN_DEBUG_UNTANGLE").is_some();
     // How far a pose of block `k` runs into the other blocks.
