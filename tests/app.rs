@@ -508,3 +508,71 @@ fn blocks_whose_legs_interlock_beyond_half_their_diameters_are_flagged_as_overla
     let flags = checks.get(&id).cloned().unwrap_or_default();
     assert!(flags.contains(&format!("overlaps {}", a.id)), "block {id}: {flags:?}");
 }
+
+#[test]
+fn an_earlier_plan_is_compared_and_its_changes_follow_the_edits() {
+    // The earlier survey: the sample's truth; the plan under review has block 3 moved 0.3 m,
+    // block 7 gone (deleted below) and block 12 sunk 0.4 m.
+    let dir = tempfile::tempdir().unwrap();
+    let mut before = truth();
+    let id_max = before.blocks.iter().map(|b| b.id).max().unwrap_or(0);
+    before.blocks.iter_mut().for_each(|b| b.id += 100);
+    assert!(id_max < 100);
+    let before_path = dir.path().join("before.json");
+    blockscan::plan::write_plan(&before_path, &before).unwrap();
+    let screenshot = dir.path().join("compare.png");
+    let script = format!(
+        r#"[{{"action": "open_before", "path": {:?}}},
+            {{"action": "move", "id": 3, "by": [0.3, 0.0, 0.0]}},
+            {{"action": "move", "id": 12, "by": [0.0, 0.0, -0.4]}},
+            {{"action": "delete", "id": 7}},
+            {{"action": "block_color", "mode": "displacement"}}]"#,
+        before_path.display().to_string()
+    );
+    let (errors, r) = headless(dir.path(), &script, &[("screenshot", &screenshot)]);
+    assert_eq!(errors, 0, "{r}");
+    let c = &r["change"];
+    assert_eq!(c["moved"], 1, "{r}");
+    assert_eq!(c["sunk"], 1, "{r}");
+    assert_eq!(c["missing"], 1, "{r}");
+    assert_eq!(c["unchanged"], truth().blocks.len() as u64 - 3, "{r}");
+    assert!(drawn_share(&screenshot) > 0.01);
+    // The flagged blocks are listed in the inspector, and a row selects its block.
+    let mut h = Headless::new([1280.0, 800.0], None).unwrap();
+    let a = root().join("assets/samples");
+    h.app().open(&OpenOptions { clouds: vec![], catalog: None, plan: Some(a.join("sample_truth.json")), session: None, sample_if_empty: false });
+    h.settle().unwrap();
+    h.command(Command::Move(3, glam::DVec3::new(0.3, 0.0, 0.0))).unwrap();
+    h.command(Command::OpenBeforePlan(before_path.clone())).unwrap();
+    assert!(h.harness.query_by_label_contains("Changes since before.json").is_some());
+    h.settle().unwrap();
+    assert!(h.harness.query_by_label("103").is_some(), "the before id of the moved block is listed");
+    h.harness.get_by_label("#3").click();
+    h.settle().unwrap();
+    assert_eq!(h.app().session.selection, Some(3));
+}
+
+#[test]
+fn blocks_of_another_plan_are_added_as_one_undoable_edit() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut extra = truth();
+    extra.blocks.truncate(2);
+    extra.blocks[0].id = 3; // taken: renumbered
+    extra.blocks[1].id = 500;
+    for b in &mut extra.blocks {
+        b.position[2] += 2.0;
+    }
+    let extra_path = dir.path().join("supplement.json");
+    blockscan::plan::write_plan(&extra_path, &extra).unwrap();
+    let export = dir.path().join("together.json");
+    let script = format!(r#"[{{"action": "import_blocks", "path": {:?}}}, {{"action": "export", "path": {:?}}}, {{"action": "undo"}}]"#, extra_path.display().to_string(), export.display().to_string());
+    let (errors, r) = headless(dir.path(), &script, &[]);
+    assert_eq!(errors, 0, "{r}");
+    let together = read_plan(&export).unwrap();
+    let n = truth().blocks.len();
+    assert_eq!(together.blocks.len(), n + 2);
+    assert!(together.block(500).is_some());
+    let ids: std::collections::HashSet<u32> = together.blocks.iter().map(|b| b.id).collect();
+    assert_eq!(ids.len(), n + 2, "ids stay unique");
+    assert_eq!(r["blocks"], n as u64, "undo takes the added blocks out again: {r}");
+}

@@ -92,6 +92,16 @@ pub enum Action {
         /// File.
         path: PathBuf,
     },
+    /// Add the blocks of a plan to the plan under review (one undoable edit).
+    ImportBlocks {
+        /// File.
+        path: PathBuf,
+    },
+    /// Compare the plan under review with an earlier survey's plan.
+    OpenBefore {
+        /// File.
+        path: PathBuf,
+    },
     /// Run the pipeline.
     RunPipeline,
     /// Detect only these catalog types (empty: all of them).
@@ -368,6 +378,8 @@ pub fn command_for(app: &App, a: &Action) -> Result<Command> {
         Action::Redo => Command::Redo,
         Action::Open { files } => Command::OpenClouds(crate::cloud::parse_inputs(files, None)),
         Action::OpenPlan { path } => Command::OpenPlan(path.clone()),
+        Action::OpenBefore { path } => Command::OpenBeforePlan(path.clone()),
+        Action::ImportBlocks { path } => Command::ImportBlocks(path.clone()),
         Action::RunPipeline => Command::RunPipeline,
         Action::DetectTypes { types } => Command::DetectTypes(types.clone()),
         Action::DetectRuns { runs } => Command::DetectRuns(*runs),
@@ -402,6 +414,7 @@ pub fn session_report(app: &App, adapter: &str) -> serde_json::Value {
         "selection": s.selection,
         "undo": s.history.undo.iter().map(|e| e.label.clone()).collect::<Vec<_>>(),
         "redo": s.history.redo.iter().map(|e| e.label.clone()).collect::<Vec<_>>(),
+        "change": s.before.as_ref().and_then(|b| b.change.as_ref().ok()).map(|c| serde_json::to_value(&c.summary).unwrap_or_default()),
         "errors": s.log.iter().filter(|l| l.level == Level::Error).map(|l| l.text.clone()).collect::<Vec<_>>(),
         "log": s.log.iter().map(|l| l.text.clone()).collect::<Vec<_>>(),
     })

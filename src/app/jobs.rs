@@ -29,6 +29,10 @@ pub enum JobOutput {
     Catalog(Catalog),
     /// A plan read from a file.
     Plan(Plan, PathBuf),
+    /// An earlier survey's plan read from a file, to compare with.
+    BeforePlan(Plan, PathBuf),
+    /// A plan whose blocks are to be added to the plan under review.
+    ImportedBlocks(Plan, PathBuf),
     /// A pipeline run's results.
     Pipeline(PipelineOutput),
     /// A block refitted (snap, type change, added block).
@@ -298,6 +302,22 @@ pub fn open_catalog(path: PathBuf, r: &Reporter) -> Result<JobOutput, JobError> 
     let c = crate::shipped::load_catalog(Some(&path)).map_err(|e| JobError::Failed(e.to_string()))?;
     r.log(format!("catalog {}: {} block types", path.display(), c.blocks.len()));
     Ok(JobOutput::Catalog(c))
+}
+
+/// Reads an earlier survey's plan, JSON or CSV by extension (the "open before plan" job).
+pub fn open_before_plan(path: PathBuf, r: &Reporter) -> Result<JobOutput, JobError> {
+    match open_plan(path, r)? {
+        JobOutput::Plan(plan, path) => Ok(JobOutput::BeforePlan(plan, path)),
+        other => Ok(other),
+    }
+}
+
+/// Reads a plan whose blocks are to be added to the plan under review.
+pub fn open_imported_blocks(path: PathBuf, r: &Reporter) -> Result<JobOutput, JobError> {
+    match open_plan(path, r)? {
+        JobOutput::Plan(plan, path) => Ok(JobOutput::ImportedBlocks(plan, path)),
+        other => Ok(other),
+    }
 }
 
 /// Reads a plan, JSON or CSV by extension (the "open plan" job).

@@ -8,6 +8,7 @@
 //! mode exercises exactly the code paths of the window.
 
 pub mod autosave;
+pub mod compare;
 pub mod edit;
 pub mod export;
 pub mod headless;
@@ -39,6 +40,13 @@ pub enum Command {
     OpenCatalog(PathBuf),
     /// Open a plan (JSON or CSV).
     OpenPlan(PathBuf),
+    /// Open an earlier survey's plan to compare the plan under review with.
+    OpenBeforePlan(PathBuf),
+    /// Stop comparing with an earlier plan.
+    CloseBeforePlan,
+    /// Add the blocks of another plan (e.g. `blockscan supplement`'s new blocks) to the plan
+    /// under review, as one undoable edit; ids already taken are renumbered.
+    ImportBlocks(PathBuf),
     /// Open a session file.
     OpenSession(PathBuf),
     /// Save the session.
@@ -225,6 +233,33 @@ impl App {
                 self.session.set_scene(inputs, scene);
             }
             JobOutput::Catalog(c) => self.session.set_catalog(c),
+            JobOutput::ImportedBlocks(p, path) => {
+                let s = &mut self.session;
+                let mut next = s.plan.blocks.iter().map(|b| b.id).max().map_or(0, |m| m + 1);
+                let taken: std::collections::HashSet<u32> = s.plan.blocks.iter().map(|b| b.id).collect();
+                let mut blocks = s.plan.blocks.clone();
+                let mut renumbered = 0;
+                for mut b in p.blocks {
+                    if taken.contains(&b.id) {
+                        b.id = next;
+                        next += 1;
+                        renumbered += 1;
+                    } else {
+                        next = next.max(b.id + 1);
+                    }
+                    blocks.push(b);
+                }
+                let added = blocks.len() - s.plan.blocks.len();
+                let e = Edit::replace_all(&s.plan, blocks, &format!("add {added} blocks from {}", path.display()));
+                if s.apply(Ok(e)) {
+                    s.log(Level::Info, format!("added {added} blocks from {} ({renumbered} renumbered)", path.display()));
+                }
+            }
+            JobOutput::BeforePlan(p, path) => {
+                self.session.log(Level::Info, format!("comparing with {} ({} blocks)", path.display(), p.blocks.len()));
+                self.session.before = Some(compare::Before::new(p, path));
+                self.session.plan_generation += 1;
+            }
             JobOutput::Plan(p, path) => {
                 self.remember(recent::Entry::Plan { path: path.clone() });
                 self.session.set_plan(p, Some(path));
@@ -283,6 +318,12 @@ impl App {
             Command::OpenClouds(inputs) => self.queue_job("open clouds", Box::new(move |r| jobs::open_clouds(inputs, r))),
             Command::OpenCatalog(p) => self.queue_job("open catalog", Box::new(move |r| jobs::open_catalog(p, r))),
             Command::OpenPlan(p) => self.queue_job("open plan", Box::new(move |r| jobs::open_plan(p, r))),
+            Command::OpenBeforePlan(p) => self.queue_job("open before plan", Box::new(move |r| jobs::open_before_plan(p, r))),
+            Command::ImportBlocks(p) => self.queue_job("add blocks from a plan", Box::new(move |r| jobs::open_imported_blocks(p, r))),
+            Command::CloseBeforePlan => {
+                self.session.before = None;
+                self.session.plan_generation += 1;
+            }
             Command::OpenSession(p) => match SessionFile::read(&p) {
                 Ok(f) => {
                     self.remember(recent::Entry::Session { path: p.clone() });
@@ -437,6 +478,10 @@ impl App {
             self.dropped(dropped);
         }
         self.shortcuts(ui);
+        let s = &mut self.session;
+        if let Some(before) = s.before.as_mut() {
+            before.refresh(&s.plan, s.catalog.as_deref(), s.plan_generation);
+        }
         panels::top_ui(self, ui);
         panels::bottom_ui(self, ui);
         panels::left_ui(self, ui);

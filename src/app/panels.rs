@@ -228,7 +228,7 @@ pub fn top_ui(app: &mut App, ui: &mut egui::Ui) {
             });
             ui.label("blocks:");
             egui::ComboBox::from_id_salt("block colour").selected_text(app.viewport.block_color.name()).show_ui(ui, |ui| {
-                for m in [BlockColor::Type, BlockColor::Fitness] {
+                for m in [BlockColor::Type, BlockColor::Fitness, BlockColor::Displacement] {
                     if ui.selectable_label(app.viewport.block_color == m, m.name()).clicked() {
                         app.commands.push(Command::BlockColor(m));
                     }
@@ -254,6 +254,16 @@ fn file_menu_ui(app: &mut App, ui: &mut egui::Ui) {
         && let Some(p) = pick_files("Open plan", &[("Plan", &["json", "csv"])]).into_iter().next()
     {
         app.commands.push(Command::OpenPlan(p));
+    }
+    if ui.button("Add blocks from a plan (supplement)…").clicked()
+        && let Some(p) = pick_files("Add the blocks of a plan", &[("Plan", &["json", "csv"])]).into_iter().next()
+    {
+        app.commands.push(Command::ImportBlocks(p));
+    }
+    if ui.button("Compare with an earlier plan…").clicked()
+        && let Some(p) = pick_files("Open the plan of an earlier survey", &[("Plan", &["json", "csv"])]).into_iter().next()
+    {
+        app.commands.push(Command::OpenBeforePlan(p));
     }
     if ui.button("Open sample").clicked() {
         app.open_sample();
@@ -454,6 +464,10 @@ pub fn right_ui(app: &mut App, ui: &mut egui::Ui) {
         egui::ScrollArea::vertical().show(ui, |ui| {
             inspector_ui(app, ui);
             ui.separator();
+            if app.session.before.is_some() {
+                super::compare::changes_ui(app, ui);
+                ui.separator();
+            }
             legend_ui(app, ui);
         });
     });
@@ -594,6 +608,13 @@ fn legend_ui(app: &App, ui: &mut egui::Ui) {
     match app.viewport.block_color {
         BlockColor::Type => type_swatches(ui),
         BlockColor::Fitness => gradient(ui, |t| colors::fitness(t as f64), "0", "1"),
+        BlockColor::Displacement => {
+            gradient(ui, colors::ramp, "0 m", &format!("{} m", super::compare::DISPLACEMENT_RANGE_M));
+            swatch(ui, [60, 120, 240], "new since the earlier plan");
+            if s.before.is_none() {
+                ui.label("File ▸ Compare with an earlier plan… to see displacements");
+            }
+        }
     }
     swatch(ui, colors::SELECTED, "selected");
     ui.label(format!("points by {}", app.viewport.point_color.name()));

@@ -63,6 +63,8 @@ pub struct Session {
     /// Seeded runs of pose and refinement per detection ([`crate::pipeline::DetectOptions::runs`]):
     /// 1 is fastest; 3 finds more of the partly seen (MBES) blocks for about 1.8 × the time.
     pub detection_runs: usize,
+    /// An earlier survey's plan the plan under review is compared with.
+    pub before: Option<super::compare::Before>,
 }
 
 /// The most seeded runs a detection may ask for.
@@ -84,6 +86,7 @@ impl Default for Session {
             unsaved_edits: 0,
             excluded_types: Default::default(),
             detection_runs: 1,
+            before: None,
         }
     }
 }

@@ -62,6 +62,8 @@ pub enum BlockColor {
     Type,
     /// Fitness, red (0) to green (1).
     Fitness,
+    /// Displacement since the earlier plan being compared with (File ▸ Compare with).
+    Displacement,
 }
 
 impl BlockColor {
@@ -70,6 +72,7 @@ impl BlockColor {
         match self {
             BlockColor::Type => "type",
             BlockColor::Fitness => "fitness",
+            BlockColor::Displacement => "displacement",
         }
     }
 
@@ -78,6 +81,7 @@ impl BlockColor {
         match s {
             "type" => Some(BlockColor::Type),
             "fitness" => Some(BlockColor::Fitness),
+            "displacement" => Some(BlockColor::Displacement),
             _ => None,
         }
     }

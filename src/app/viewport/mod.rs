@@ -507,6 +507,7 @@ impl Viewport {
         let font = egui::FontId::monospace(12.0);
         painter.text(rect.left_bottom() + egui::vec2(8.0, -8.0), egui::Align2::LEFT_BOTTOM, text, font.clone(), egui::Color32::WHITE);
         painter.text(rect.right_bottom() + egui::vec2(-8.0, -8.0), egui::Align2::RIGHT_BOTTOM, status, font, egui::Color32::LIGHT_GRAY);
+        crate::app::compare::arrows(&painter, session, &|p| self.to_screen(rect, (p - session.origin()).as_vec3()));
         // Axis cross: x red, y green, z blue, as seen by the camera.
         let (right, up) = self.camera.right_up();
         let c = rect.left_top() + egui::vec2(36.0, 36.0);
@@ -691,6 +692,7 @@ fn build_meshes(session: &Session, mode: BlockColor, wireframe: bool) -> (Vec<Me
         let base = match mode {
             BlockColor::Type => colors::category(types.get(&b.type_name).copied().unwrap_or(0)),
             BlockColor::Fitness => colors::fitness(b.fitness),
+            BlockColor::Displacement => crate::app::compare::displacement_color(session, b.id),
         };
         let color = if selected { colors::mix(base, colors::SELECTED, 0.6) } else { base };
         let posed: Vec<Vec3> = t.mesh.vertices.iter().map(|v| (r * v.as_dvec3() + offset).as_vec3()).collect();
