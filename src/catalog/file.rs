@@ -45,6 +45,10 @@ pub struct BlockEntry {
     /// Declared symmetry group name; computed from the mesh when absent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub symmetry: Option<String>,
+    /// Nominal packing density of a complete armour layer of this type: blocks × Dn² per m²
+    /// of armour surface (Dn = volume^(1/3), m), as the design guidance gives it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub packing: Option<f64>,
 }
 
 fn default_units() -> String {
@@ -125,6 +129,9 @@ impl CatalogFile {
             if let Some(s) = &b.symmetry {
                 out.push_str(&format!("symmetry = {}\n", quote(s)));
             }
+            if let Some(p) = b.packing {
+                out.push_str(&format!("packing = {}\n", toml::Value::Float(p)));
+            }
         }
         out
     }
@@ -170,6 +177,7 @@ mod tests {
                     family: "tetrapod".into(),
                     mass_t: Some(2.0),
                     symmetry: Some("tetrahedral".into()),
+                    packing: Some(1.04),
                 },
                 BlockEntry {
                     name: "X".into(),
@@ -178,6 +186,7 @@ mod tests {
                     family: String::new(),
                     mass_t: None,
                     symmetry: None,
+                    packing: None,
                 },
             ],
         };

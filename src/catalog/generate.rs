@@ -44,6 +44,16 @@ impl Shape {
         }
     }
 
+    /// Nominal packing density of a two-layer armour of this shape (blocks × Dn² per m²):
+    /// layer coefficient × 2 layers × (1 − porosity), Shore Protection Manual (1984),
+    /// Table 7-13: tetrapods 1.04 × 2 × 0.50, Dolos 0.94 × 2 × 0.56.
+    pub fn packing(self) -> f64 {
+        match self {
+            Shape::Tetrapod => 1.04,
+            Shape::Dolos => 0.83,
+        }
+    }
+
     /// Symmetry name in the catalog.
     pub fn symmetry(self) -> &'static str {
         match self {
@@ -116,6 +126,7 @@ pub fn write_standard_catalog(out: &Path) -> Result<PathBuf, CatalogError> {
             family: b.shape.family().into(),
             mass_t: Some(b.mass_t),
             symmetry: Some(b.shape.symmetry().into()),
+            packing: Some(b.shape.packing()),
         });
     }
     let catalog = out.join("catalog.toml");

@@ -58,6 +58,9 @@ pub struct BlockType {
     pub mesh_hash: [u8; 32],
     /// What loading repaired in the mesh file (coincident vertices, slivers, ...).
     pub repair: mesh::MeshRepair,
+    /// Nominal packing density of a complete armour layer (blocks × Dn² per m² of armour
+    /// surface, Dn = volume^(1/3)), if the catalog gives it.
+    pub packing: Option<f64>,
 }
 
 impl BlockType {
@@ -122,6 +125,7 @@ impl BlockType {
             symmetry_declared,
             mesh_hash,
             repair: mesh::MeshRepair::default(),
+            packing: None,
         }
     }
 }
@@ -220,6 +224,9 @@ fn load_block(catalog: &Path, entry: &BlockEntry, mesh_bytes: &MeshBytes) -> Res
     if entry.mass_t.is_some_and(|m| !(m.is_finite() && m > 0.0)) {
         return Err(invalid("mass_t must be a positive number"));
     }
+    if entry.packing.is_some_and(|p| !(p.is_finite() && p > 0.0)) {
+        return Err(invalid("packing must be a positive number (blocks × Dn² per m²)"));
+    }
     let units = Units::parse(&entry.units).ok_or_else(|| CatalogError::UnknownUnits {
         catalog: catalog.to_path_buf(),
         block: block.clone(),
@@ -303,5 +310,6 @@ fn load_block(catalog: &Path, entry: &BlockEntry, mesh_bytes: &MeshBytes) -> Res
         mesh_hash,
     );
     block.repair = repair;
+    block.packing = entry.packing;
     Ok(block)
 }
