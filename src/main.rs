@@ -46,6 +46,8 @@ enum Command {
     Render(cli::render::RenderArgs),
     /// What changed between two surveys' plans: moved, sunk, rotated, missing and new blocks.
     Compare(cli::compare::CompareArgs),
+    /// Supplemental works: new blocks placed by physics up to the design section.
+    Supplement(cli::supplement::SupplementArgs),
     /// Compare a plan with a truth plan: segmentation, pose, detection, type metrics.
     Eval(cli::eval::EvalArgs),
     /// Fit the pose and type of every segment of labelled clouds (PPF + ICP).
@@ -71,6 +73,7 @@ fn main() -> std::process::ExitCode {
         #[cfg(feature = "learn")]
         Some(Command::Segment(a)) => cli::segment::run(a),
         Some(Command::Compare(a)) => cli::compare::run(a),
+        Some(Command::Supplement(a)) => cli::supplement::run(a),
         Some(Command::Eval(a)) => cli::eval::run(a),
         Some(Command::Fit(a)) => cli::fit::run(a),
         Some(Command::Bench(a)) => cli::bench::run(a),

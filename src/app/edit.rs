@@ -62,6 +62,7 @@ fn find(plan: &Plan, id: u32) -> Result<(usize, &Block), EditError> {
 fn edited(status: Status) -> Status {
     match status {
         Status::Added => Status::Added,
+        Status::Supplemental => Status::Supplemental,
         _ => Status::Edited,
     }
 }

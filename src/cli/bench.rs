@@ -74,6 +74,8 @@ pub enum BenchCommand {
     Detect(super::bench_detect::DetectBench),
     /// Time of `compare` on two large plans with known changes (copies of a plan side by side).
     Compare(super::compare::CompareBench),
+    /// Time of `supplement` on a synthetic armour with a patch of its top layer taken out.
+    Supplement(super::supplement::SupplementBench),
 }
 
 /// Arguments of `blockscan bench fit`.
@@ -135,6 +137,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     match args.command {
         BenchCommand::Detect(a) => super::bench_detect::run(a),
         BenchCommand::Compare(a) => super::compare::bench(a),
+        BenchCommand::Supplement(a) => super::supplement::run_bench(a),
         BenchCommand::Synth { blocks, scenes, seed, catalog, types, placement, profile, keep, json } => {
             super::bench_synth::run(super::bench_synth::Options { blocks, scenes, seed, catalog, types, placement, profile, keep, json })
         }

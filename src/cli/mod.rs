@@ -15,6 +15,7 @@ pub mod fit;
 pub mod gui;
 pub mod info;
 pub mod render;
+pub mod supplement;
 pub mod synth;
 #[cfg(feature = "learn")]
 pub mod segment;

@@ -28,6 +28,8 @@ pub enum Status {
     Confirmed,
     /// Added by a user.
     Added,
+    /// A new block of supplemental works, placed by `blockscan supplement`.
+    Supplemental,
 }
 
 impl Status {
@@ -38,6 +40,7 @@ impl Status {
             Status::Edited => "edited",
             Status::Confirmed => "confirmed",
             Status::Added => "added",
+            Status::Supplemental => "supplemental",
         }
     }
 
@@ -48,6 +51,7 @@ impl Status {
             "edited" => Some(Status::Edited),
             "confirmed" => Some(Status::Confirmed),
             "added" => Some(Status::Added),
+            "supplemental" => Some(Status::Supplemental),
             _ => None,
         }
     }

@@ -1,0 +1,264 @@
+//! `blockscan supplement --plan AS_BUILT.json --design DESIGN.toml --type T --out SUPPLEMENT.json`:
+//! new blocks placed by physics where the as-built armour falls short of the design
+//! section (see [`crate::supplement`]).
+
+use crate::cloud::{Scene, parse_inputs};
+use crate::design::Design;
+use crate::plan::{Plan, read_plan, read_plan_csv};
+use crate::supplement::{self, SupplementError, SupplementParams};
+use anyhow::{Context, Result, anyhow};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+const SUPPLEMENT_HELP: &str = "\
+DESIGN.toml (blockscan-design/1), in survey coordinates:
+  format = \"blockscan-design/1\"
+  axis = [[x0, y0], [x1, y1]]   # breakwater axis in plan; chainage runs from the first point
+  seaward = \"right\"             # side of the axis (looking from the first point) the offsets go
+  profile = [[-4.0, 11.2], [0.0, 11.2], [10.0, 4.5], [12.0, 4.5]]  # outer armour surface [offset m, level m]
+  chainage = [0.0, 12.0]        # the stretch to plan (m); default the whole axis
+
+How it works: a grid of cells (--cell-rel x the new type's diameter) over the stretch and
+the profile's offsets; a cell is short when the highest point of the as-built blocks and
+the ground in it lies more than --tolerance-rel x the new type's height below the design
+surface. The ground is the survey points no as-built block explains (--clouds), else the
+design profile lowered by the layer thickness (--layer-thickness-m, default 2 x 1.04 x Dn
+of the new type). New blocks are dropped by physics (rapier) above the deepest short cell,
+one at a time with a seeded random orientation, and kept when they come to rest inside
+the stretch, reach no deeper than 2 cm into another block (mesh check) and rest on two
+blocks or the ground; until no cell is short or --max-failed drops in a row were not kept.
+
+SUPPLEMENT.json is a blockscan-plan/1 plan of the new blocks only (status supplemental,
+ids after the as-built's largest) with a `summary` object: count, total_mass_t, per_5m,
+deficit_before, remaining_deficit (cells_short, volume_m3 beyond the tolerance, max_m),
+cells_still_short and the placement figures.
+
+Example:
+  blockscan supplement --plan as_built.json --design design.toml --type TP8 \\
+      --clouds uav:survey.laz mbes:swaths.xyz --out supplement.json";
+
+/// Arguments of `blockscan supplement`.
+#[derive(clap::Args, Debug)]
+#[command(after_long_help = SUPPLEMENT_HELP)]
+pub struct SupplementArgs {
+    /// The as-built plan (blockscan-plan/1 JSON, or plan CSV by the extension `.csv`).
+    #[arg(long)]
+    pub plan: PathBuf,
+    /// The design section (blockscan-design/1 TOML).
+    #[arg(long)]
+    pub design: PathBuf,
+    /// Catalog type of the new blocks.
+    #[arg(long = "type")]
+    pub type_name: String,
+    /// Survey clouds the as-built plan was made from (`uav:` / `mbes:` prefixes as for
+    /// detect): the points no block explains are the ground the new blocks rest on.
+    #[arg(long, num_args = 1..)]
+    pub clouds: Vec<PathBuf>,
+    /// Block catalog (TOML; default: the catalog built into blockscan).
+    #[arg(long)]
+    pub catalog: Option<PathBuf>,
+    /// Seed of drop points and orientations: the same inputs and seed give the same plan.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// The supplemental plan to write (JSON).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Grid cell size as a share of the new type's diameter.
+    #[arg(long, default_value_t = 0.5)]
+    pub cell_rel: f64,
+    /// A cell is short when its top lies more than this share of the new type's height
+    /// below the design surface.
+    #[arg(long, default_value_t = 0.25)]
+    pub tolerance_rel: f64,
+    /// Armour layer thickness (m) under the design surface, for the ground where the survey
+    /// says nothing (default 2 x 1.04 x Dn of the new type).
+    #[arg(long)]
+    pub layer_thickness_m: Option<f64>,
+    /// Survey points within this distance (m) of an as-built block are that block's.
+    #[arg(long, default_value_t = 0.10)]
+    pub explained_m: f64,
+    /// Stop after this many drops in a row that were not kept.
+    #[arg(long, default_value_t = supplement::PlaceParams::default().max_failed)]
+    pub max_failed: usize,
+}
+
+/// Reads a plan, JSON or (by extension `.csv`) CSV.
+fn load_plan(path: &Path) -> Result<Plan> {
+    let csv = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("csv"));
+    let plan = if csv { read_plan_csv(path) } else { read_plan(path) };
+    plan.context("reading the as-built plan")
+}
+
+/// Runs `blockscan supplement`.
+pub fn run(args: SupplementArgs) -> Result<()> {
+    let started = Instant::now();
+    let as_built = load_plan(&args.plan)?;
+    let design = Design::read(&args.design)?;
+    let catalog = crate::shipped::load_catalog(args.catalog.as_deref()).context("loading the block catalog")?;
+    let scene = if args.clouds.is_empty() {
+        None
+    } else {
+        let (scene, _) = Scene::read(&parse_inputs(&args.clouds, None)).context("reading the survey clouds")?;
+        Some(scene)
+    };
+    let mut params = SupplementParams::new(args.type_name.clone(), args.seed);
+    params.cell_rel = args.cell_rel;
+    params.tolerance_rel = args.tolerance_rel;
+    params.layer_thickness_m = args.layer_thickness_m;
+    params.explained_m = args.explained_m;
+    params.place.max_failed = args.max_failed;
+    let result = supplement::supplement(&as_built, &design, &catalog, scene.as_ref(), &params).map_err(|e| match e {
+        SupplementError::UnknownType { .. } => anyhow!("--type {}: {e}", args.type_name),
+        SupplementError::UnknownAsBuiltType { .. } | SupplementError::OutsideStretch { .. } => {
+            anyhow!("{}: {e}", args.plan.display())
+        }
+        SupplementError::Params(_) | SupplementError::Mesh(_) => anyhow!(e),
+    })?;
+    supplement::write_supplement(&args.out, &result)?;
+    print_summary(&result.summary, started.elapsed().as_secs_f64(), &args.out);
+    Ok(())
+}
+
+/// The closing table.
+fn print_summary(s: &supplement::Summary, seconds: f64, out: &Path) {
+    let mass = s.total_mass_t.map_or("(no mass in the catalog)".to_string(), |m| format!("{m:.1} t"));
+    println!("| supplement | |");
+    println!("|---|---:|");
+    println!("| new blocks ({}) | {} |", s.type_name, s.count);
+    println!("| total mass | {mass} |");
+    for b in &s.per_5m {
+        println!("| chainage {:.1}–{:.1} m | {} |", b.from_m, b.to_m, b.count);
+    }
+    let (d0, d1) = (&s.deficit_before, &s.remaining_deficit);
+    println!("| cells short (of {}), before → after | {} → {} |", d0.cells, d0.cells_short, d1.cells_short);
+    println!("| deficit beyond tolerance, before → after | {:.2} → {:.2} m³ |", d0.volume_m3, d1.volume_m3);
+    println!("| largest deficit, before → after | {:.2} → {:.2} m |", d0.max_m, d1.max_m);
+    let p = &s.placement;
+    println!(
+        "| drops: kept / unsettled / lost / overlapping / unsupported / no help | {} / {} / {} / {} / {} / {} |",
+        p.kept, p.unsettled, p.lost, p.overlapping, p.unsupported, p.no_help
+    );
+    println!("| stopped | {} |", p.stopped);
+    println!("| ground | {} |", s.ground);
+    println!("| time | {seconds:.1} s |");
+    println!(
+        "\ncells of {:.2} × {:.2} m, tolerance {:.2} m, seed {} → {}",
+        s.cell_m.0,
+        s.cell_m.1,
+        s.tolerance_m,
+        s.seed,
+        out.display()
+    );
+}
+
+/// Arguments of `blockscan bench supplement`.
+#[derive(clap::Args, Debug)]
+pub struct SupplementBench {
+    /// Blocks of the synthetic two-layer armour.
+    #[arg(long, default_value_t = 110)]
+    pub blocks: usize,
+    /// Top-layer blocks taken out (one patch in the middle of the slope).
+    #[arg(long, default_value_t = 20)]
+    pub remove: usize,
+    /// Block type of the armour and of the new blocks.
+    #[arg(long = "type", default_value = "TP2")]
+    pub type_name: String,
+    /// Seed of the scene (and of the placement).
+    #[arg(long, default_value_t = 21)]
+    pub seed: u64,
+    /// Measure the holed scene with the UAV and take the ground from its points (else the
+    /// design profile minus the layer thickness).
+    #[arg(long)]
+    pub clouds: bool,
+    /// Write the case here: `before.ply` (UAV cloud of the holed scene), `as_built.json`,
+    /// `design.toml`, `supplement.json`, `after.json` (as-built + supplemental blocks).
+    #[arg(long)]
+    pub keep: Option<PathBuf>,
+}
+
+/// Runs `blockscan bench supplement`: a synthetic armour, a patch of its top layer taken
+/// out, and `supplement` timed on it and on the untouched scene.
+pub fn run_bench(args: SupplementBench) -> Result<()> {
+    use crate::supplement::synth_case;
+    use crate::synth::{Placement, Sensors, SynthConfig, make_scene};
+    let catalog = crate::shipped::load_catalog(None).context("loading the built-in catalog")?;
+    let Some(block_type) = catalog.get(&args.type_name) else {
+        anyhow::bail!("--type {}: not in the built-in catalog", args.type_name);
+    };
+    let origin = glam::DVec3::new(52_000.0, 118_000.0, 0.0);
+    let mut config = SynthConfig {
+        types: vec![(args.type_name.clone(), 1.0)],
+        blocks: args.blocks,
+        placement: Placement::Random,
+        sensors: Sensors::Uav,
+        ..SynthConfig::default()
+    };
+    // No water: the UAV sees the whole slope.
+    config.profile.water_level_m = -20.0;
+    let t0 = Instant::now();
+    let scene = make_scene(&catalog, &config, args.seed)?;
+    let scene_s = t0.elapsed().as_secs_f64();
+    let truth = scene.truth_plan(&catalog, crate::shipped::CATALOG_NAME, origin);
+    let (design, armour_m) = synth_case::design_at_armour_top(&scene.section, &truth, &catalog, &args.type_name, origin).map_err(|e| anyhow!(e))?;
+    let removed = synth_case::top_layer_patch(&scene, &design, origin, args.remove);
+    let mut as_built = truth.clone();
+    as_built.blocks.retain(|b| !removed.contains(&(b.id as usize - 1)));
+    let keep: Vec<usize> = (0..scene.blocks.len()).filter(|i| !removed.contains(i)).collect();
+    let holed = if args.clouds || args.keep.is_some() {
+        Some(synth_case::measured_without(&scene, &config, &[&block_type.mesh], &keep, args.seed).map_err(|e| anyhow!(e))?)
+    } else {
+        None
+    };
+    let survey = if args.clouds { holed.as_ref().map(|h| synth_case::survey_of(h, origin)) } else { None };
+    let params = SupplementParams::new(args.type_name.clone(), args.seed);
+    let t1 = Instant::now();
+    let untouched = supplement::supplement(&truth, &design, &catalog, None, &params)?;
+    let untouched_s = t1.elapsed().as_secs_f64();
+    let t2 = Instant::now();
+    let filled = supplement::supplement(&as_built, &design, &catalog, survey.as_ref(), &params)?;
+    let filled_s = t2.elapsed().as_secs_f64();
+    println!(
+        "| supplement bench ({} {}, seed {}; design {armour_m:.2} m above the section) | blocks | new | time (s) |",
+        scene.blocks.len(),
+        args.type_name,
+        args.seed
+    );
+    println!("|---|---:|---:|---:|");
+    println!("| synthetic scene (stacking + UAV) | {} | | {scene_s:.1} |", scene.blocks.len());
+    println!("| supplement, untouched | {} | {} | {untouched_s:.1} |", truth.blocks.len(), untouched.summary.count);
+    println!(
+        "| supplement, {} taken out{} | {} | {} | {filled_s:.1} |",
+        removed.len(),
+        if args.clouds { " (ground from the points)" } else { "" },
+        as_built.blocks.len(),
+        filled.summary.count
+    );
+    let p = &filled.summary.placement;
+    println!(
+        "\ndrops {} (kept {}, unsettled {}, lost {}, overlapping {}, unsupported {}, no help {}), {} steps; stopped: {}; cells short {} → {}",
+        p.drops,
+        p.kept,
+        p.unsettled,
+        p.lost,
+        p.overlapping,
+        p.unsupported,
+        p.no_help,
+        p.steps,
+        p.stopped,
+        filled.summary.deficit_before.cells_short,
+        filled.summary.remaining_deficit.cells_short
+    );
+    if let (Some(dir), Some(holed)) = (&args.keep, &holed) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let entry = crate::synth::write::write_scene(holed, &catalog, crate::shipped::CATALOG_NAME, dir, "before", origin, Default::default())?;
+        crate::plan::write_plan(&dir.join("as_built.json"), &as_built)?;
+        crate::fs::write_bytes_atomic(&dir.join("design.toml"), design.to_toml().as_bytes())
+            .with_context(|| format!("writing {}", dir.join("design.toml").display()))?;
+        supplement::write_supplement(&dir.join("supplement.json"), &filled)?;
+        let mut after = as_built.clone();
+        after.blocks.extend(filled.plan.blocks.iter().cloned());
+        crate::plan::write_plan(&dir.join("after.json"), &after)?;
+        println!("case written to {} (cloud {})", dir.display(), entry.clouds.join(", "));
+    }
+    Ok(())
+}

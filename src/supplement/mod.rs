@@ -1,0 +1,361 @@
+//! Supplemental works: where the as-built armour falls short of the design section, and
+//! new blocks of one type placed there by physics until it does not (issue 45, part 2).
+//!
+//! Flow ([`supplement`]):
+//! 1. [`deficit`]: a grid over (chainage, offset) inside the design stretch and the
+//!    profile's offsets, cells of [`SupplementParams::cell_rel`] × the new type's diameter.
+//!    Each cell's top is the mean over its 3 × 3 columns of the highest point in each column,
+//!    measured against the design level at its own offset, of the posed as-built block meshes
+//!    (catalog surface samples and vertices) and of the ground; a cell is short when its top
+//!    lies more than [`SupplementParams::tolerance_rel`] × the new type's height below the
+//!    design surface, and a short cell is then filled up to the design surface.
+//! 2. [`ground`]: the ground. With survey clouds, the points no posed as-built block explains
+//!    (farther than [`SupplementParams::explained_m`] from every block's surface): per column
+//!    their 90th-percentile height is the column's ground top, and their median per lattice
+//!    node the physics ground. Without clouds, and wherever the clouds say nothing, the design
+//!    profile lowered by the layer thickness ([`SupplementParams::layer_thickness_m`], by
+//!    default [`LAYER_COEFFICIENT`] × 2 × Dn of the new type: a two-layer armour) stands in:
+//!    the under-layer the armour was designed to lie on.
+//! 3. [`place`]: new blocks dropped by rapier above the deepest short cell, one at a time,
+//!    kept when at rest, not interpenetrating, supported and helpful; until no cell is short
+//!    or no drop helps. Only [`crate::synth::collider::block_collider`] (the convex
+//!    decomposition) and [`crate::synth::stack::random_rotation`] are shared with the
+//!    synthetic stacking, whose world is private to it; the material constants are the same.
+//! 4. The result: a `blockscan-plan/1` plan of the new blocks only (status `supplemental`,
+//!    ids after the as-built's largest) and a [`Summary`] ([`write_supplement`] writes both).
+//!
+//! Deterministic for a seed: drops and orientations come from `rand_chacha`, rapier runs on
+//! one thread, and every parallel step reduces in a fixed order.
+
+pub mod deficit;
+pub mod ground;
+pub mod place;
+pub mod synth_case;
+
+use crate::catalog::Catalog;
+use crate::cloud::Scene;
+use crate::design::Design;
+use crate::plan::{Block, Plan, PlanError, Status};
+use deficit::{Deficit, DeficitStats, Grid, Top};
+use glam::{DMat3, DVec3};
+use ground::{PosedBlock, SurveyGround};
+pub use place::{NewBlock, PlaceParams, PlaceReport};
+use serde::Serialize;
+use std::path::Path;
+
+/// Layer coefficient kΔ of a random two-layer armour (CEM, Tetrapods and Dolosse: 1.04):
+/// the layer is `n · kΔ · Dn` thick for `n` layers of blocks of nominal diameter `Dn`.
+pub const LAYER_COEFFICIENT: f64 = 1.04;
+
+/// Width of the chainage bins the summary counts new blocks in (m).
+pub const BIN_M: f64 = 5.0;
+
+/// Settings of [`supplement`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct SupplementParams {
+    /// Catalog name of the type to place.
+    pub type_name: String,
+    /// Grid cell size as a share of the new type's diameter (0.5: half a diameter).
+    pub cell_rel: f64,
+    /// A cell is short when its top lies more than this share of the new type's height below
+    /// the design surface (0.25).
+    pub tolerance_rel: f64,
+    /// Thickness of the armour layer (m) between the design surface and the fallback ground;
+    /// `None`: [`LAYER_COEFFICIENT`] × 2 × Dn of the new type.
+    pub layer_thickness_m: Option<f64>,
+    /// Survey points closer than this (m) to an as-built block's surface, or inside it, are
+    /// explained by that block; the others are ground (0.10 m).
+    pub explained_m: f64,
+    /// Physics and acceptance (seed, penetration, contacts, settling, stop rules).
+    pub place: PlaceParams,
+}
+
+impl SupplementParams {
+    /// Defaults for type `type_name` and a seed.
+    pub fn new(type_name: impl Into<String>, seed: u64) -> SupplementParams {
+        SupplementParams {
+            type_name: type_name.into(),
+            cell_rel: 0.5,
+            tolerance_rel: 0.25,
+            layer_thickness_m: None,
+            explained_m: 0.10,
+            place: PlaceParams { seed, ..PlaceParams::default() },
+        }
+    }
+
+    /// Checks the numbers; `Err` names the setting.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = [
+            ("cell_rel", self.cell_rel),
+            ("tolerance_rel", self.tolerance_rel),
+            ("explained_m", self.explained_m),
+            ("max_penetration_m", self.place.max_penetration_m),
+            ("contact_m", self.place.contact_m),
+            ("max_settle_time_s", self.place.max_settle_time_s as f64),
+        ];
+        if !(self.place.min_help_rel.is_finite() && self.place.min_help_rel >= 0.0) {
+            return Err(format!("min_help_rel must be ≥ 0, not {}", self.place.min_help_rel));
+        }
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} must be a positive number, not {v}"));
+            }
+        }
+        if let Some(t) = self.layer_thickness_m
+            && !(t.is_finite() && t > 0.0)
+        {
+            return Err(format!("layer_thickness_m must be a positive number, not {t}"));
+        }
+        if self.place.max_failed == 0 || self.place.tries_per_cell == 0 {
+            return Err("max_failed and tries_per_cell must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// Why a supplement could not be planned.
+#[derive(Debug, thiserror::Error)]
+pub enum SupplementError {
+    /// The type to place is not in the catalog.
+    #[error("type {name:?} is not in the catalog {catalog} (it has: {known})")]
+    UnknownType {
+        /// The name asked for.
+        name: String,
+        /// The catalog.
+        catalog: String,
+        /// The names it has.
+        known: String,
+    },
+    /// An as-built block's type is not in the catalog.
+    #[error("blocks: block {id} has type {name:?}, which is not in the catalog {catalog}")]
+    UnknownAsBuiltType {
+        /// The block.
+        id: u32,
+        /// Its type.
+        name: String,
+        /// The catalog.
+        catalog: String,
+    },
+    /// No as-built block lies inside the design stretch.
+    #[error(
+        "blocks: none of the {blocks} blocks lies inside the design stretch (chainage {:.2}–{:.2} m, offsets {:.2}–{:.2} m of the axis {}); \
+         are the plan and the design in the same survey frame?",
+        chainage.0, chainage.1, offsets.0, offsets.1, design.display()
+    )]
+    OutsideStretch {
+        /// Blocks in the plan.
+        blocks: usize,
+        /// The stretch (m).
+        chainage: (f64, f64),
+        /// The profile's offsets (m).
+        offsets: (f64, f64),
+        /// The design file.
+        design: std::path::PathBuf,
+    },
+    /// A setting out of range.
+    #[error("{0}")]
+    Params(String),
+    /// A mesh the physics could not use.
+    #[error("{0}")]
+    Mesh(String),
+}
+
+/// New blocks in one chainage bin.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct BinCount {
+    /// Bin start (m of chainage).
+    pub from_m: f64,
+    /// Bin end (m).
+    pub to_m: f64,
+    /// New blocks whose centre lies in the bin.
+    pub count: usize,
+}
+
+/// The `summary` object of a supplemental plan.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Summary {
+    /// The type placed.
+    #[serde(rename = "type")]
+    pub type_name: String,
+    /// New blocks.
+    pub count: usize,
+    /// Their total mass (t), from the catalog's `mass_t`; `None` when the catalog gives none.
+    pub total_mass_t: Option<f64>,
+    /// New blocks per [`BIN_M`] m of chainage over the stretch.
+    pub per_5m: Vec<BinCount>,
+    /// The stretch planned (m of chainage).
+    pub chainage_m: (f64, f64),
+    /// Grid cell size (m along, m across the axis).
+    pub cell_m: (f64, f64),
+    /// A cell is short beyond this deficit (m).
+    pub tolerance_m: f64,
+    /// Where the ground came from: `survey points` or `design profile − layer thickness`.
+    pub ground: String,
+    /// The layer thickness used for the fallback ground (m).
+    pub layer_thickness_m: f64,
+    /// What the survey points said (absent without clouds).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub survey: Option<SurveyGround>,
+    /// The deficit of the as-built armour.
+    pub deficit_before: DeficitStats,
+    /// The deficit left after the new blocks (the remaining deficit).
+    pub remaining_deficit: DeficitStats,
+    /// Centres (chainage m, offset m) of the cells still short.
+    pub cells_still_short: Vec<(f64, f64)>,
+    /// What the placement did.
+    pub placement: PlaceReport,
+    /// The seed.
+    pub seed: u64,
+}
+
+/// A supplemental plan and its summary.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Supplement {
+    /// The new blocks only, status `supplemental`.
+    pub plan: Plan,
+    /// Count, mass, per 5 m, deficits.
+    pub summary: Summary,
+    /// The kept blocks with their contact figures (parallel to `plan.blocks`).
+    pub blocks: Vec<NewBlock>,
+}
+
+/// Plans the supplemental blocks of type `params.type_name` that bring the as-built armour
+/// up to `design`. `survey`, when given, supplies the ground (points no block explains).
+pub fn supplement(
+    as_built: &Plan,
+    design: &Design,
+    catalog: &Catalog,
+    survey: Option<&Scene>,
+    params: &SupplementParams,
+) -> Result<Supplement, SupplementError> {
+    params.validate().map_err(SupplementError::Params)?;
+    let Some(new_type) = catalog.blocks.iter().position(|b| b.name == params.type_name) else {
+        return Err(SupplementError::UnknownType {
+            name: params.type_name.clone(),
+            catalog: catalog.path.display().to_string(),
+            known: catalog.blocks.iter().map(|b| b.name.as_str()).collect::<Vec<_>>().join(", "),
+        });
+    };
+    let t = &catalog.blocks[new_type];
+    let posed: Vec<PosedBlock> = as_built
+        .blocks
+        .iter()
+        .map(|b| {
+            let type_index = catalog.blocks.iter().position(|c| c.name == b.type_name).ok_or_else(|| SupplementError::UnknownAsBuiltType {
+                id: b.id,
+                name: b.type_name.clone(),
+                catalog: catalog.path.display().to_string(),
+            })?;
+            Ok(PosedBlock { type_index, rotation: b.quaternion(), position: b.position_vec() })
+        })
+        .collect::<Result<_, SupplementError>>()?;
+    if !as_built.blocks.iter().any(|b| design.contains_xy(b.position_vec().truncate())) {
+        return Err(SupplementError::OutsideStretch {
+            blocks: as_built.blocks.len(),
+            chainage: design.chainage,
+            offsets: design.offset_range(),
+            design: design.path.clone(),
+        });
+    }
+
+    let grid = Grid::over(design, params.cell_rel * t.diameter);
+    let tolerance_m = params.tolerance_rel * t.height;
+    let thickness = params.layer_thickness_m.unwrap_or(2.0 * LAYER_COEFFICIENT * t.volume.cbrt());
+    let max_radius = catalog.blocks.iter().map(ground::bounding_radius).fold(0.0, f64::max);
+    let margin = 2.0 * max_radius;
+
+    // The as-built blocks near the grid: they raise the top and hold the new blocks.
+    let near: Vec<PosedBlock> = posed
+        .into_iter()
+        .filter(|b| {
+            let (c, o) = design.chainage_offset(b.position.truncate());
+            let (lo, hi) = design.offset_range();
+            c >= design.chainage.0 - margin && c <= design.chainage.1 + margin && o >= lo - margin && o <= hi + margin
+        })
+        .collect();
+
+    let mut top = Top::new(&grid, -thickness);
+    let spacing = (0.5 * grid.cell_chainage_m.min(grid.cell_offset_m)).max(0.05);
+    let mut surface = ground::fallback_surface(design, &grid, thickness, spacing, margin);
+    let survey_figures = survey.map(|scene| {
+        let (points, looked_at) = ground::unexplained_points(scene, design, &grid, margin, &catalog.blocks, &near, params.explained_m);
+        let cells_measured = ground::apply_survey_ground(design, &grid, &points, &mut top, &mut surface);
+        SurveyGround { points_near: looked_at, unexplained: points.len(), cells_measured }
+    });
+    add_blocks(&mut top, design, &grid, catalog, &near);
+    let before = Deficit::of(&top, &grid, tolerance_m).stats();
+
+    let level = design.profile.iter().map(|p| p.1).sum::<f64>() / design.profile.len() as f64;
+    let origin = DVec3::new(design.start.x, design.start.y, level);
+    let placer = place::Placer::new(design, &grid, &surface, &catalog.blocks, &near, new_type, origin, params.place.clone())
+        .map_err(SupplementError::Mesh)?;
+    let (kept, report) = placer.fill(&mut top, tolerance_m);
+    let after = Deficit::of(&top, &grid, tolerance_m);
+
+    let first_id = as_built.blocks.iter().map(|b| b.id).max().unwrap_or(0) + 1;
+    let mut plan = Plan::new(DVec3::from_array(as_built.origin), as_built.catalog.clone());
+    let bins = design.chainage_bins(BIN_M);
+    let mut per_5m: Vec<BinCount> = bins.iter().map(|&(from_m, to_m)| BinCount { from_m, to_m, count: 0 }).collect();
+    for (k, b) in kept.iter().enumerate() {
+        let mut block = Block::new(first_id + k as u32, t.name.clone(), b.position, DMat3::from_quat(b.rotation));
+        block.status = Status::Supplemental;
+        plan.blocks.push(block);
+        let (c, _) = design.chainage_offset(b.position.truncate());
+        if let Some(i) = design.chainage_bin(c, BIN_M) {
+            per_5m[i].count += 1;
+        }
+    }
+    let summary = Summary {
+        type_name: t.name.clone(),
+        count: kept.len(),
+        total_mass_t: t.mass_t.map(|m| m * kept.len() as f64),
+        per_5m,
+        chainage_m: design.chainage,
+        cell_m: (grid.cell_chainage_m, grid.cell_offset_m),
+        tolerance_m,
+        ground: if survey.is_some() { "survey points".into() } else { "design profile − layer thickness".into() },
+        layer_thickness_m: thickness,
+        survey: survey_figures,
+        deficit_before: before,
+        remaining_deficit: after.stats(),
+        cells_still_short: after.short_cells().into_iter().map(|c| grid.centre(c)).collect(),
+        placement: report,
+        seed: params.place.seed,
+    };
+    Ok(Supplement { plan, summary, blocks: kept })
+}
+
+/// Raises `top` by the posed meshes of `blocks` (their catalog surface samples and vertices).
+pub fn add_blocks(top: &mut Top, design: &Design, grid: &Grid, catalog: &Catalog, blocks: &[PosedBlock]) {
+    for b in blocks {
+        let Some(bt) = catalog.blocks.get(b.type_index) else { continue };
+        for p in bt.samples.iter().map(|s| s.0).chain(bt.mesh.vertices.iter().copied()) {
+            top.add(design, grid, b.rotation * p.as_dvec3() + b.position);
+        }
+    }
+}
+
+/// The blocks of a plan posed for [`add_blocks`]; blocks of types not in the catalog are left out.
+pub fn posed_blocks(plan: &Plan, catalog: &Catalog) -> Vec<PosedBlock> {
+    plan.blocks
+        .iter()
+        .filter_map(|b| {
+            let type_index = catalog.blocks.iter().position(|c| c.name == b.type_name)?;
+            Some(PosedBlock { type_index, rotation: b.quaternion(), position: b.position_vec() })
+        })
+        .collect()
+}
+
+/// Writes the supplemental plan as `blockscan-plan/1` JSON with the summary as an extra
+/// top-level `summary` key (plan readers ignore it), atomically.
+pub fn write_supplement(path: &Path, s: &Supplement) -> Result<(), PlanError> {
+    let io = |cause| PlanError::Io { path: path.to_path_buf(), cause };
+    let mut value = serde_json::to_value(&s.plan).map_err(|e| io(std::io::Error::other(e)))?;
+    let summary = serde_json::to_value(&s.summary).map_err(|e| io(std::io::Error::other(e)))?;
+    if let Some(obj) = value.as_object_mut() {
+        obj.insert("summary".into(), summary);
+    }
+    let mut text = serde_json::to_string_pretty(&value).map_err(|e| io(std::io::Error::other(e)))?;
+    text.push('\n');
+    crate::fs::write_bytes_atomic(path, text.as_bytes()).map_err(io)
+}
