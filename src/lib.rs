@@ -15,6 +15,7 @@ pub mod eval;
 pub mod fs;
 pub mod geom;
 pub mod pipeline;
+pub mod placement;
 pub mod plan;
 pub mod pose;
 pub mod preview;

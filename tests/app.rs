@@ -576,3 +576,30 @@ fn blocks_of_another_plan_are_added_as_one_undoable_edit() {
     assert_eq!(ids.len(), n + 2, "ids stay unique");
     assert_eq!(r["blocks"], n as u64, "undo takes the added blocks out again: {r}");
 }
+
+#[test]
+fn placement_checks_flag_a_block_above_the_design_and_list_the_packing() {
+    let dir = tempfile::tempdir().unwrap();
+    // A flat design surface at z = 12 m over the sample (its highest block is at about 8 m).
+    let design = dir.path().join("design.toml");
+    std::fs::write(
+        &design,
+        "format = \"blockscan-design/1\"\naxis = [[531240.0, 3912500.0], [531270.0, 3912500.0]]\nseaward = \"right\"\nprofile = [[0.0, 12.0], [40.0, 12.0]]\nchainage = [0.0, 30.0]\n",
+    )
+    .unwrap();
+    let script = format!(r#"[{{"action": "open_design", "path": {:?}}}, {{"action": "move", "id": 5, "by": [0.0, 0.0, 12.0]}}]"#, design.display().to_string());
+    let (errors, r) = headless(dir.path(), &script, &[]);
+    assert_eq!(errors, 0, "{r}");
+    let mut h = Headless::new([1280.0, 800.0], None).unwrap();
+    let a = root().join("assets/samples");
+    h.app().open(&OpenOptions { clouds: vec![], catalog: None, plan: Some(a.join("sample_truth.json")), session: None, sample_if_empty: false });
+    h.settle().unwrap();
+    h.command(Command::OpenDesign(design.clone())).unwrap();
+    h.command(Command::Move(5, glam::DVec3::new(0.0, 0.0, 12.0))).unwrap();
+    let checks = blockscan::app::panels::block_checks(h.app());
+    let flags = checks.get(&5).cloned().unwrap_or_default();
+    assert!(flags.contains("m above design"), "block 5 is flagged: {flags}");
+    assert!(flags.contains("unstable (0 supports)"), "a block lifted into the air touches nothing: {flags}");
+    assert!(checks.values().filter(|f| f.contains("above design")).count() == 1, "{checks:?}");
+    assert!(h.harness.query_by_label("Packing per 5 m").is_some());
+}

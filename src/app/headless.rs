@@ -97,6 +97,11 @@ pub enum Action {
         /// File.
         path: PathBuf,
     },
+    /// Open a design section for the placement checks.
+    OpenDesign {
+        /// File.
+        path: PathBuf,
+    },
     /// Compare the plan under review with an earlier survey's plan.
     OpenBefore {
         /// File.
@@ -379,6 +384,7 @@ pub fn command_for(app: &App, a: &Action) -> Result<Command> {
         Action::Open { files } => Command::OpenClouds(crate::cloud::parse_inputs(files, None)),
         Action::OpenPlan { path } => Command::OpenPlan(path.clone()),
         Action::OpenBefore { path } => Command::OpenBeforePlan(path.clone()),
+        Action::OpenDesign { path } => Command::OpenDesign(path.clone()),
         Action::ImportBlocks { path } => Command::ImportBlocks(path.clone()),
         Action::RunPipeline => Command::RunPipeline,
         Action::DetectTypes { types } => Command::DetectTypes(types.clone()),

@@ -33,6 +33,8 @@ pub enum JobOutput {
     BeforePlan(Plan, PathBuf),
     /// A plan whose blocks are to be added to the plan under review.
     ImportedBlocks(Plan, PathBuf),
+    /// A design section read from a file.
+    Design(crate::design::Design),
     /// A pipeline run's results.
     Pipeline(PipelineOutput),
     /// A block refitted (snap, type change, added block).
@@ -310,6 +312,13 @@ pub fn open_before_plan(path: PathBuf, r: &Reporter) -> Result<JobOutput, JobErr
         JobOutput::Plan(plan, path) => Ok(JobOutput::BeforePlan(plan, path)),
         other => Ok(other),
     }
+}
+
+/// Reads a design section (the "open design" job).
+pub fn open_design(path: PathBuf, r: &Reporter) -> Result<JobOutput, JobError> {
+    r.stage(0, 1, "read design");
+    let d = crate::design::Design::read(&path).map_err(|e| JobError::Failed(e.to_string()))?;
+    Ok(JobOutput::Design(d))
 }
 
 /// Reads a plan whose blocks are to be added to the plan under review.

@@ -44,6 +44,8 @@ pub enum Command {
     OpenBeforePlan(PathBuf),
     /// Stop comparing with an earlier plan.
     CloseBeforePlan,
+    /// Open a design section (`blockscan-design/1`) for the placement checks.
+    OpenDesign(PathBuf),
     /// Add the blocks of another plan (e.g. `blockscan supplement`'s new blocks) to the plan
     /// under review, as one undoable edit; ids already taken are renumbered.
     ImportBlocks(PathBuf),
@@ -255,6 +257,11 @@ impl App {
                     s.log(Level::Info, format!("added {added} blocks from {} ({renumbered} renumbered)", path.display()));
                 }
             }
+            JobOutput::Design(d) => {
+                self.session.log(Level::Info, format!("design section {}: chainage {:.1}–{:.1} m", d.path.display(), d.chainage.0, d.chainage.1));
+                self.session.design = Some(d);
+                self.session.plan_generation += 1;
+            }
             JobOutput::BeforePlan(p, path) => {
                 self.session.log(Level::Info, format!("comparing with {} ({} blocks)", path.display(), p.blocks.len()));
                 self.session.before = Some(compare::Before::new(p, path));
@@ -320,6 +327,7 @@ impl App {
             Command::OpenPlan(p) => self.queue_job("open plan", Box::new(move |r| jobs::open_plan(p, r))),
             Command::OpenBeforePlan(p) => self.queue_job("open before plan", Box::new(move |r| jobs::open_before_plan(p, r))),
             Command::ImportBlocks(p) => self.queue_job("add blocks from a plan", Box::new(move |r| jobs::open_imported_blocks(p, r))),
+            Command::OpenDesign(p) => self.queue_job("open design", Box::new(move |r| jobs::open_design(p, r))),
             Command::CloseBeforePlan => {
                 self.session.before = None;
                 self.session.plan_generation += 1;

@@ -76,8 +76,10 @@ impl Default for PanelState {
 pub const OVERLAP_M: f32 = 0.05;
 
 /// Per-block checks: low fitness, unknown type, near-duplicates (centres closer than a
-/// third of the smaller block's diameter) and volume overlap with a neighbour (one
-/// block's surface more than [`OVERLAP_M`] inside the other's solid, by parry).
+/// third of the smaller block's diameter), volume overlap with a neighbour (one
+/// block's surface more than [`OVERLAP_M`] inside the other's solid, by parry), too few
+/// supports (fewer than two blocks or the ground touched) and, with a design section open,
+/// standing more than [`OUTSIDE_DESIGN_M`] above its profile.
 pub fn block_checks(app: &App) -> std::collections::HashMap<u32, String> {
     use crate::geom::overlap::{penetration_depth, solid};
     let s = &app.session;
@@ -94,6 +96,7 @@ pub fn block_checks(app: &App) -> std::collections::HashMap<u32, String> {
         }
     }
     let radius = |b: &Block| radii.get(b.type_name.as_str()).copied().unwrap_or(0.5);
+    let placements = placements(s);
     let mut out = std::collections::HashMap::new();
     for (i, a) in s.plan.blocks.iter().enumerate() {
         let mut flags = Vec::new();
@@ -122,11 +125,49 @@ pub fn block_checks(app: &App) -> std::collections::HashMap<u32, String> {
                 }
             }
         }
+        if let Some(p) = placements.get(&a.id) {
+            if p.unstable() {
+                flags.push(format!("unstable ({} support{})", p.supports(), if p.supports() == 1 { "" } else { "s" }));
+            }
+            if let Some(h) = p.outside_profile_m.filter(|&h| h > OUTSIDE_DESIGN_M) {
+                flags.push(format!("{h:.2} m above design"));
+            }
+        }
         if !flags.is_empty() {
             out.insert(a.id, flags.join(", "));
         }
     }
     out
+}
+
+/// Blocks standing more than this above the design profile are flagged (m).
+pub const OUTSIDE_DESIGN_M: f64 = 0.10;
+/// At most this many survey points stand for the ground in the placement checks.
+const GROUND_POINTS: usize = 200_000;
+
+/// The placement checks of every block ([`crate::placement`]) by id: contacts, ground
+/// (survey points no block explains, thinned to [`GROUND_POINTS`]), the design profile.
+pub fn placements(s: &super::state::Session) -> std::collections::HashMap<u32, crate::placement::BlockPlacement> {
+    let Some(catalog) = &s.catalog else { return Default::default() };
+    let ground = s.scene.as_ref().and_then(|scene| {
+        // Every k-th point of the survey, labelled by the posed blocks; the unlabelled ones are ground.
+        let stride = scene.len().div_ceil(GROUND_POINTS).max(1);
+        let mut thinned = crate::cloud::Cloud::new(crate::cloud::Sensor::Other);
+        thinned.points = scene.clouds.iter().flat_map(|c| c.points.iter().copied()).step_by(stride).collect();
+        let sample = crate::cloud::Scene { origin: scene.origin, clouds: vec![thinned] };
+        let (cloud, _) = super::export::labelled_cloud(&sample, &s.plan, catalog, super::export::LABEL_DISTANCE_M).ok()?;
+        let ids = cloud.field("instance").map(|f| &f.values)?;
+        Some(
+            cloud
+                .points
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| ids.get_f64(*i).is_some_and(|v| v < 0.0))
+                .map(|(_, p)| scene.origin + p.as_dvec3())
+                .collect::<Vec<_>>(),
+        )
+    });
+    crate::placement::check_blocks(&s.plan, catalog, s.design.as_ref(), ground.as_deref()).into_iter().map(|p| (p.id, p)).collect()
 }
 
 fn pick_files(title: &str, filters: &[(&str, &[&str])]) -> Vec<std::path::PathBuf> {
@@ -259,6 +300,11 @@ fn file_menu_ui(app: &mut App, ui: &mut egui::Ui) {
         && let Some(p) = pick_files("Add the blocks of a plan", &[("Plan", &["json", "csv"])]).into_iter().next()
     {
         app.commands.push(Command::ImportBlocks(p));
+    }
+    if ui.button("Open design section…").clicked()
+        && let Some(p) = pick_files("Open the design section", &[("Design", &["toml"])]).into_iter().next()
+    {
+        app.commands.push(Command::OpenDesign(p));
     }
     if ui.button("Compare with an earlier plan…").clicked()
         && let Some(p) = pick_files("Open the plan of an earlier survey", &[("Plan", &["json", "csv"])]).into_iter().next()
@@ -468,8 +514,39 @@ pub fn right_ui(app: &mut App, ui: &mut egui::Ui) {
                 super::compare::changes_ui(app, ui);
                 ui.separator();
             }
+            if app.session.design.is_some() {
+                packing_ui(app, ui);
+                ui.separator();
+            }
             legend_ui(app, ui);
         });
+    });
+}
+
+/// Packing density per 5 m of chainage of the design stretch, against the catalog's nominal.
+fn packing_ui(app: &mut App, ui: &mut egui::Ui) {
+    let s = &app.session;
+    let (Some(design), Some(catalog)) = (&s.design, &s.catalog) else { return };
+    ui.heading("Packing per 5 m");
+    let bins = crate::placement::packing_by_chainage(&s.plan, catalog, design, 5.0);
+    egui::Grid::new("packing").striped(true).num_columns(4).show(ui, |ui| {
+        for h in ["chainage m", "blocks", "packing", "nominal"] {
+            ui.strong(h);
+        }
+        ui.end_row();
+        for b in bins {
+            ui.label(format!("{:.0}–{:.0}", b.chainage.0, b.chainage.1));
+            ui.label(b.blocks.to_string());
+            let short = b.nominal.is_some_and(|n| b.packing < 0.9 * n);
+            let text = format!("{:.2}", b.packing);
+            if short {
+                ui.colored_label(egui::Color32::from_rgb(230, 120, 90), text).on_hover_text("below 90 % of the nominal packing");
+            } else {
+                ui.label(text);
+            }
+            ui.label(b.nominal.map_or("–".to_string(), |n| format!("{n:.2}")));
+            ui.end_row();
+        }
     });
 }
 
@@ -617,6 +694,9 @@ fn legend_ui(app: &App, ui: &mut egui::Ui) {
         }
     }
     swatch(ui, colors::SELECTED, "selected");
+    if s.plan.blocks.iter().any(|b| b.status == crate::plan::Status::Supplemental) {
+        swatch(ui, colors::SUPPLEMENTAL, "supplemental (new blocks)");
+    }
     ui.label(format!("points by {}", app.viewport.point_color.name()));
     match app.viewport.point_color {
         PointColor::Rgb => {

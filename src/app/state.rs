@@ -65,6 +65,8 @@ pub struct Session {
     pub detection_runs: usize,
     /// An earlier survey's plan the plan under review is compared with.
     pub before: Option<super::compare::Before>,
+    /// The design section the placement checks measure against.
+    pub design: Option<crate::design::Design>,
 }
 
 /// The most seeded runs a detection may ask for.
@@ -87,6 +89,7 @@ impl Default for Session {
             excluded_types: Default::default(),
             detection_runs: 1,
             before: None,
+            design: None,
         }
     }
 }

@@ -87,6 +87,9 @@ impl BlockColor {
     }
 }
 
+/// Blocks of supplemental works (status `supplemental`), in every colouring but displacement.
+pub const SUPPLEMENTAL: [u8; 3] = [235, 70, 200];
+
 /// Distinct colours for categories (types, sensors); Okabe–Ito-like, readable on dark grey.
 pub const CATEGORY: [[u8; 3]; 8] = [
     [230, 159, 0],

@@ -694,6 +694,8 @@ fn build_meshes(session: &Session, mode: BlockColor, wireframe: bool) -> (Vec<Me
             BlockColor::Fitness => colors::fitness(b.fitness),
             BlockColor::Displacement => crate::app::compare::displacement_color(session, b.id),
         };
+        // New blocks of supplemental works keep their own colour whatever the mode.
+        let base = if b.status == crate::plan::Status::Supplemental && mode != BlockColor::Displacement { colors::SUPPLEMENTAL } else { base };
         let color = if selected { colors::mix(base, colors::SELECTED, 0.6) } else { base };
         let posed: Vec<Vec3> = t.mesh.vertices.iter().map(|v| (r * v.as_dvec3() + offset).as_vec3()).collect();
         let start = mesh.len();
