@@ -9,6 +9,7 @@ pub mod app;
 pub mod catalog;
 pub mod change;
 pub mod cli;
+pub mod clock;
 pub mod cloud;
 pub mod design;
 pub mod eval;

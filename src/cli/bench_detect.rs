@@ -130,6 +130,14 @@ fn enlarged(scene: Scene, copies: usize) -> Scene {
     out
 }
 
+/// The cells of a table row: wall seconds, CPU seconds, CPU / wall, points per second of
+/// wall time (`n` points).
+fn row(wall_s: f64, cpu_s: f64, n: usize) -> String {
+    let ratio = if wall_s > 0.0 { format!("{:.2}", cpu_s / wall_s) } else { "–".into() };
+    let rate = if wall_s > 0.0 { format!("{:.0}", n as f64 / wall_s) } else { "–".into() };
+    format!("{wall_s:.2} | {cpu_s:.2} | {ratio} | {rate}")
+}
+
 /// Runs `blockscan bench detect`.
 pub fn run(args: DetectBench) -> Result<()> {
     let inputs: Vec<Input> = args.files.iter().map(|p| Input { path: p.clone(), sensor: None }).collect();
@@ -144,8 +152,8 @@ pub fn run(args: DetectBench) -> Result<()> {
         bail!("no points");
     }
     let cancel = AtomicBool::new(false);
-    println!("| survey | points | stage | seconds |");
-    println!("|---|---:|---|---:|");
+    println!("| survey | points | stage | wall s | CPU s | CPU / wall | points / s |");
+    println!("|---|---:|---|---:|---:|---:|---:|");
     let name = format!("{} × {}", args.files.first().and_then(|f| f.file_name()).map(|n| n.to_string_lossy().to_string()).unwrap_or_default(), args.copies);
     if args.segment_only {
         #[cfg(feature = "learn")]
@@ -158,7 +166,7 @@ pub fn run(args: DetectBench) -> Result<()> {
             let segmenter = crate::shipped::ModelSource::from_option(args.model.as_deref()).load()?;
             let t = Instant::now();
             let s = segmenter.segment(&points, &sensor, 1, &|_| {}, &cancel)?;
-            println!("| {name} | {} | segmentation ({} tiles, {} instances) | {:.2} |", points.len(), s.tiles, s.instances, t.elapsed().as_secs_f64());
+            println!("| {name} | {} | segmentation ({} tiles, {} instances) | {:.2} | | | |", points.len(), s.tiles, s.instances, t.elapsed().as_secs_f64());
             return Ok(());
         }
         #[cfg(not(feature = "learn"))]
@@ -177,21 +185,27 @@ pub fn run(args: DetectBench) -> Result<()> {
         clustering: None,
         runs: args.runs,
     };
-    let clocks = super::cpu_clock::CpuReading::now();
+    let clocks = crate::clock::CpuReading::now();
     let t = Instant::now();
     let d = detect(&scene, &catalog, &args.catalog.display().to_string(), &options, &|_, _| {}, &cancel)?;
     let total = t.elapsed().as_secs_f64();
-    let cpu = clocks.zip(super::cpu_clock::CpuReading::now()).map(|(a, b)| b.since(&a));
+    let cpu = clocks.zip(crate::clock::CpuReading::now()).map(|(a, b)| b.since(&a));
     let n = points.len();
-    println!("| {name} | {n} | segmentation | {:.2} |", d.times.segment.as_secs_f64());
-    println!("| {name} | {n} | PPF models | {:.2} |", d.times.models.as_secs_f64());
-    println!("| {name} | {n} | pose + type ({} segments) | {:.2} |", d.segments, d.times.pose.as_secs_f64());
-    println!("| {name} | {n} | refinement ({} blocks) | {:.2} |", d.plan.blocks.len(), d.times.refine.as_secs_f64());
-    println!("| {name} | {n} | **detect, total** | **{total:.2}** |");
-    if let Some(u) = cpu {
-        println!("| {name} | {n} | CPU time of all threads | {:.2} |", u.process_s);
-        // Wall times of two runs compare only where both had the machine to themselves.
-        println!("| {name} | {n} | machine time the host took (steal) / other processes used | {:.1} % / {:.1} % |", 100.0 * u.steal, 100.0 * u.others);
+    println!("| {name} | {n} | segmentation | {} |", row(d.times.segment.as_secs_f64(), d.times.cpu.segment, n));
+    println!("| {name} | {n} | PPF models | {} |", row(d.times.models.as_secs_f64(), d.times.cpu.models, n));
+    println!("| {name} | {n} | pose + type ({} segments; survey normals) | {} |", d.segments, row(d.times.pose.as_secs_f64(), d.times.cpu.pose, n));
+    println!("| {name} | {n} | refinement ({} blocks) | {} |", d.plan.blocks.len(), row(d.times.refine.as_secs_f64(), d.times.cpu.refine, n));
+    for s in &d.refine_steps {
+        println!("| {name} | {n} | · {} (×{}) | {} |", s.step, s.calls, row(s.wall.as_secs_f64(), s.cpu_s, n));
+    }
+    println!("| {name} | {n} | plan figures, loose blocks, labels | {} |", row(d.times.plan.as_secs_f64(), d.times.cpu.plan, n));
+    match cpu {
+        Some(u) => {
+            println!("| {name} | {n} | **detect, total** | {} |", row(total, u.process_s, n));
+            // Wall times of two runs compare only where both had the machine to themselves.
+            println!("\nmachine time the host took (steal) / other processes used: {:.1} % / {:.1} %; {} threads", 100.0 * u.steal, 100.0 * u.others, rayon::current_num_threads());
+        }
+        None => println!("| {name} | {n} | **detect, total** | {total:.2} | | | {:.0} |", n as f64 / total.max(1e-9)),
     }
     Ok(())
 }

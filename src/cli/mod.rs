@@ -6,7 +6,6 @@ pub mod bench_detect;
 pub mod bench_synth;
 pub mod blocks;
 pub mod compare;
-pub mod cpu_clock;
 pub mod convert;
 pub mod detect;
 pub mod eval;

@@ -123,6 +123,27 @@ pub enum Stage {
     Refine,
 }
 
+/// CPU time of the whole process (all threads) per stage of [`detect`] (s); 0 where the
+/// process's CPU time cannot be read. CPU time over wall time says how many cores a stage kept busy.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageCpu {
+    /// Segmentation.
+    pub segment: f64,
+    /// Building or loading the PPF models.
+    pub models: f64,
+    /// Pose and type (with the survey's normals).
+    pub pose: f64,
+    /// Fit-driven refinement.
+    pub refine: f64,
+    /// The plan's figures, loose blocks and labels.
+    pub plan: f64,
+}
+
+/// CPU seconds of the process so far, 0 where they cannot be read.
+fn cpu_now() -> f64 {
+    crate::clock::process_cpu_s().unwrap_or(0.0)
+}
+
 /// Time per stage.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DetectTimes {
@@ -134,6 +155,10 @@ pub struct DetectTimes {
     pub pose: Duration,
     /// Fit-driven refinement.
     pub refine: Duration,
+    /// The plan's figures against the survey, loose blocks dropped, labels.
+    pub plan: Duration,
+    /// CPU time of each stage.
+    pub cpu: StageCpu,
 }
 
 /// What [`detect`] found.
@@ -150,6 +175,8 @@ pub struct Detection {
     pub times: DetectTimes,
     /// The type screening, when it ran.
     pub screen: Option<screen::TypeScreen>,
+    /// Time per step of refinement, summed over runs and rounds.
+    pub refine_steps: Vec<refine::StepTime>,
 }
 
 /// Every point of a scene (clouds in order, scene-local) with its sensor code (0 UAV,
@@ -279,13 +306,17 @@ pub fn detect(
     if points.is_empty() {
         bail!("the scene has no points");
     }
+    let mut cpu = StageCpu::default();
+    let cpu_started = cpu_now();
     let normals_started = Instant::now();
     // Normals once for the whole survey (the pose stage and refinement re-orient them per
     // point set, as estimating them on the set would; a network with normal inputs takes
     // them too).
     let survey_normals = crate::pose::normals::estimate_normals(&points, crate::pose::FitParams::default().normal_k)?;
     let normals_time = normals_started.elapsed();
+    let normals_cpu = cpu_now() - cpu_started;
     let t = Instant::now();
+    let c = cpu_now();
     progress(Stage::Segment, 0.0);
     #[cfg(feature = "learn")]
     let mut segmenter = None;
@@ -321,6 +352,7 @@ pub fn detect(
     };
     progress(Stage::Segment, 1.0);
     let segment_time = t.elapsed();
+    cpu.segment = cpu_now() - c;
     if cancel.load(Ordering::Relaxed) {
         bail!("cancelled");
     }
@@ -349,11 +381,14 @@ pub fn detect(
         .collect();
 
     let t = Instant::now();
+    let c = cpu_now();
     let model_params = ModelParams::default();
     let models = load_models(catalog, options.types.as_deref(), &model_params, &options.model_cache)?;
     let models_time = t.elapsed();
+    cpu.models = cpu_now() - c;
     let all: Vec<&crate::pose::PoseModel> = models.iter().collect();
     let t = Instant::now();
+    let c = cpu_now();
     progress(Stage::Pose, 0.0);
     let screen_options = FitOptions { seed: options.seed, noise: None, min_points: options.min_points, model: model_params, references: None };
     let screen = (options.types.is_none() && options.screen_types && all.len() > 2).then(|| screen::screen_types(&segments, &all, &screen_options, &|t| catalog.get(t).map(|b| (b.family.clone(), b.diameter))));
@@ -362,7 +397,9 @@ pub fn detect(
         _ => all.clone(),
     };
     let mut pose_time = t.elapsed() + normals_time;
+    cpu.pose = cpu_now() - c + normals_cpu;
     let mut refine_time = Duration::ZERO;
+    let steps = refine::StepTimes::new();
     let model_index = |f: &crate::pose::SegmentFit| candidates.iter().position(|m| m.type_name == f.winner().type_name);
     let beams = survey_beams(scene);
     let survey = refine::Survey::new(&points, &sensor).map(|s| s.with_beams(&beams));
@@ -381,6 +418,7 @@ pub fn detect(
         let seed = run_seed(options.seed, run);
         let share = |f: f32| (run as f32 + f) / runs as f32;
         let t = Instant::now();
+        let c = cpu_now();
         progress(Stage::Pose, share(0.0));
         let fit_options = FitOptions { seed, ..screen_options };
         // Later runs fit only the segments the settled blocks do not mostly explain.
@@ -401,6 +439,7 @@ pub fn detect(
         let (fits, _) = fit_all(to_fit, &candidates, &fit_options, false);
         progress(Stage::Pose, share(1.0));
         pose_time += t.elapsed();
+        cpu.pose += cpu_now() - c;
 
         let mut fitted: Vec<refine::Fitted> = settled.clone();
         for (seg, fit) in to_fit.iter().zip(fits) {
@@ -428,6 +467,7 @@ pub fn detect(
         }
 
         let t = Instant::now();
+        let c = cpu_now();
         let result = match (&refine_params, &survey) {
             (Some(params), Some(survey)) => {
                 progress(Stage::Refine, share(0.0));
@@ -470,13 +510,14 @@ pub fn detect(
                 let resegment = resegment.as_ref().map(|f| f as &refine::Resegment);
                 #[cfg(not(feature = "learn"))]
                 let resegment = None;
-                let result = refine::refine_around_settled(survey, &candidates, fitted, &labels, &foreground, params, &refit, resegment, &settled_ids);
+                let result = refine::refine_timed(survey, &candidates, fitted, &labels, &foreground, params, &refit, resegment, &settled_ids, &steps);
                 progress(Stage::Refine, share(1.0));
                 result
             }
             _ => (fitted, labels.clone()),
         };
         refine_time += t.elapsed();
+        cpu.refine += cpu_now() - c;
         if run == 0 && runs > 1 {
             (settled, settled_ids) = settled_blocks(&result, SETTLED_POINTS);
         }
@@ -486,14 +527,18 @@ pub fn detect(
         }
     }
     let t = Instant::now();
+    let c = cpu_now();
     let (fitted, labels) = match (&refine_params, &survey) {
         (Some(params), Some(survey)) if results.len() > 1 => {
             let foreground = foreground.clone().unwrap_or_else(|| labels.iter().map(|&l| l >= 0).collect());
-            refine::merge_runs(survey, &candidates, results, &foreground, params, &refine::MergeRule::majority(runs), &settled_ids)
+            steps.time("merge runs", || refine::merge_runs(survey, &candidates, results, &foreground, params, &refine::MergeRule::majority(runs), &settled_ids))
         }
         _ => results.pop().unwrap_or_default(),
     };
     refine_time += t.elapsed();
+    cpu.refine += cpu_now() - c;
+    let t = Instant::now();
+    let c = cpu_now();
     let mut labels = labels;
 
     let mut plan = Plan::new(scene.origin, catalog_ref);
@@ -542,12 +587,14 @@ pub fn detect(
     for l in labels.iter_mut() {
         *l = if ids.contains(l) { renumber.get(l).copied().unwrap_or(-1) } else { -1 };
     }
+    cpu.plan = cpu_now() - c;
     Ok(Detection {
         plan,
         labels,
         segments: segments.len(),
         skipped,
-        times: DetectTimes { segment: segment_time, models: models_time, pose: pose_time, refine: refine_time },
+        times: DetectTimes { segment: segment_time, models: models_time, pose: pose_time, refine: refine_time, plan: t.elapsed(), cpu },
         screen,
+        refine_steps: steps.snapshot(),
     })
 }

@@ -74,5 +74,5 @@ pub fn merge_runs(
     let mut judged = std::collections::HashMap::new();
     let foreground: Vec<bool> = (0..survey.points.len()).map(|i| foreground.get(i).copied().unwrap_or(false)).collect();
     let mut seeds = foreground.clone();
-    assign(survey, models, candidates, &mut polished, &mut judged, &mut seeds, &foreground, &calibrated)
+    assign(survey, models, candidates, &mut polished, &mut judged, &mut seeds, &foreground, &calibrated, &super::StepTimes::new())
 }

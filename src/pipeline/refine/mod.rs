@@ -44,6 +44,7 @@ mod merge;
 mod params;
 mod penetration;
 mod polish;
+mod profile;
 mod retype;
 mod survey;
 mod turn;
@@ -55,6 +56,7 @@ pub use merge::{MergeRule, merge_runs};
 pub use params::{BEAM_STEP_REL, LeftoverSeeds, MERGED_MIN_THICKNESS_REL, NO_GROUND_CALL_MIN_THICKNESS_REL, RefineParams};
 pub use penetration::mutual_penetration;
 pub use polish::POLISH_POINTS;
+pub use profile::{StepTime, StepTimes};
 pub use retype::{RETYPE_GAIN, RETYPE_INSIDE_PENALTY, RETYPE_SIZE_RATIO};
 pub use survey::{Survey, TOP_CELL_M};
 pub use turn::{UNTANGLE_MARGIN, UNTANGLE_TIE, half_turns};
@@ -133,96 +135,116 @@ pub fn refine_around_settled(
     resegment: Option<&Resegment>,
     settled: &std::collections::HashSet<i32>,
 ) -> (Vec<Fitted>, Vec<i32>) {
-    let calibrated = calibrate(survey, models, &blocks, p);
+    refine_timed(survey, models, blocks, segments, foreground, p, refit, resegment, settled, &StepTimes::new())
+}
+
+/// [`refine_around_settled`], adding the wall-clock and CPU time of each step to `times`.
+#[allow(clippy::too_many_arguments)]
+pub fn refine_timed(
+    survey: &Survey,
+    models: &[&PoseModel],
+    blocks: Vec<Fitted>,
+    segments: &[i32],
+    foreground: &[bool],
+    p: &RefineParams,
+    refit: &Refit,
+    resegment: Option<&Resegment>,
+    settled: &std::collections::HashSet<i32>,
+    times: &StepTimes,
+) -> (Vec<Fitted>, Vec<i32>) {
+    let calibrated = times.time("calibrate", || calibrate(survey, models, &blocks, p));
     let p = &calibrated;
     let mut polished = settled.clone();
     let mut judged = std::collections::HashMap::new();
     let foreground: Vec<bool> = (0..survey.points.len()).map(|i| foreground.get(i).copied().unwrap_or(false)).collect();
     let mut seeds = foreground.clone();
-    let (mut blocks, mut labels) = assign(survey, models, blocks, &mut polished, &mut judged, &mut seeds, &foreground, p);
+    let (mut blocks, mut labels) = assign(survey, models, blocks, &mut polished, &mut judged, &mut seeds, &foreground, p, times);
     let reach = models.iter().map(|m| m.diameter).fold(0.0f32, f32::max) * 0.5;
     let mut next_id = blocks.iter().map(|f| f.id).chain(segments.iter().copied()).max().unwrap_or(0) + 1;
     // Blocks that had their bigger-type fit ([`RefineParams::rehypothesise_bigger`]).
     let mut checked: std::collections::HashSet<i32> = settled.clone();
     for round in 0..p.leftover_rounds {
-        // Step 4: the unexplained points of segments, pieces largest first; each piece
-        // seeds a ball of unexplained points (fragments of one block in several segments
-        // come together) that is fitted once.
-        let mut pieces: std::collections::BTreeMap<(i32, i32, i32), Vec<u32>> = std::collections::BTreeMap::new();
-        let unexplained: Vec<bool> = labels.iter().enumerate().map(|(i, &l)| l < 0 && seeds.get(i).copied().unwrap_or(false)).collect();
-        let group: Vec<i32> = match p.leftover_seeds {
-            LeftoverSeeds::SegmentCells => segments.iter().map(|&s| s.max(-1)).collect(),
-            LeftoverSeeds::Components => survey.components(&unexplained, p.component_link_m),
-        };
-        for (i, &g) in group.iter().enumerate() {
-            if !unexplained[i] {
-                continue;
-            }
-            let q = survey.points[i];
-            let key = (g, (q.x / reach.max(0.1)).floor() as i32, (q.y / reach.max(0.1)).floor() as i32);
-            pieces.entry(key).or_default().push(i as u32);
-        }
-        let mut pieces: Vec<Vec<u32>> = pieces.into_values().filter(|v| v.len() >= p.min_piece_points).collect();
-        pieces.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
-        let mut used = vec![false; survey.points.len()];
-        let mut balls: Vec<Vec<u32>> = Vec::new();
-        if let Some(resegment) = resegment.filter(|_| p.resegment_round == Some(round)) {
-            for mut instance in resegment(&unexplained) {
-                instance.retain(|&i| !used[i as usize] && unexplained.get(i as usize).copied().unwrap_or(false));
-                if instance.len() < p.min_points {
+        let balls: Vec<Vec<u32>> = times.time("leftover balls", || {
+            // Step 4: the unexplained points of segments, pieces largest first; each piece
+            // seeds a ball of unexplained points (fragments of one block in several segments
+            // come together) that is fitted once.
+            let mut pieces: std::collections::BTreeMap<(i32, i32, i32), Vec<u32>> = std::collections::BTreeMap::new();
+            let unexplained: Vec<bool> = labels.iter().enumerate().map(|(i, &l)| l < 0 && seeds.get(i).copied().unwrap_or(false)).collect();
+            let group: Vec<i32> = match p.leftover_seeds {
+                LeftoverSeeds::SegmentCells => segments.iter().map(|&s| s.max(-1)).collect(),
+                LeftoverSeeds::Components => survey.components(&unexplained, p.component_link_m),
+            };
+            for (i, &g) in group.iter().enumerate() {
+                if !unexplained[i] {
                     continue;
                 }
-                for &i in &instance {
+                let q = survey.points[i];
+                let key = (g, (q.x / reach.max(0.1)).floor() as i32, (q.y / reach.max(0.1)).floor() as i32);
+                pieces.entry(key).or_default().push(i as u32);
+            }
+            let mut pieces: Vec<Vec<u32>> = pieces.into_values().filter(|v| v.len() >= p.min_piece_points).collect();
+            pieces.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
+            let mut used = vec![false; survey.points.len()];
+            let mut balls: Vec<Vec<u32>> = Vec::new();
+            if let Some(resegment) = resegment.filter(|_| p.resegment_round == Some(round)) {
+                for mut instance in times.time("resegment (within leftover balls)", || resegment(&unexplained)) {
+                    instance.retain(|&i| !used[i as usize] && unexplained.get(i as usize).copied().unwrap_or(false));
+                    if instance.len() < p.min_points {
+                        continue;
+                    }
+                    for &i in &instance {
+                        used[i as usize] = true;
+                    }
+                    instance.sort_unstable();
+                    balls.push(instance);
+                }
+            }
+            for piece in pieces {
+                if piece.iter().filter(|&&i| used[i as usize]).count() * 2 > piece.len() {
+                    continue;
+                }
+                let c = piece.iter().fold(Vec3::ZERO, |a, &i| a + survey.points[i as usize]) / piece.len() as f32;
+                let found = survey.tree.query(&c.to_array()).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();
+                let ball: Vec<u32> = found
+                    .iter()
+                    .map(|n| n.item)
+                    .filter(|&i| labels[i as usize] < 0 && seeds.get(i as usize).copied().unwrap_or(false) && !used[i as usize])
+                    .collect();
+                if ball.len() < p.min_ball_points {
+                    continue;
+                }
+                for &i in &ball {
                     used[i as usize] = true;
                 }
-                instance.sort_unstable();
-                balls.push(instance);
+                let mut ball = ball;
+                ball.sort_unstable();
+                balls.push(ball);
             }
-        }
-        for piece in pieces {
-            if piece.iter().filter(|&&i| used[i as usize]).count() * 2 > piece.len() {
-                continue;
-            }
-            let c = piece.iter().fold(Vec3::ZERO, |a, &i| a + survey.points[i as usize]) / piece.len() as f32;
-            let found = survey.tree.query(&c.to_array()).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();
-            let ball: Vec<u32> = found
-                .iter()
-                .map(|n| n.item)
-                .filter(|&i| labels[i as usize] < 0 && seeds.get(i as usize).copied().unwrap_or(false) && !used[i as usize])
-                .collect();
-            if ball.len() < p.min_ball_points {
-                continue;
-            }
-            for &i in &ball {
-                used[i as usize] = true;
-            }
-            let mut ball = ball;
-            ball.sort_unstable();
-            balls.push(ball);
-        }
-        if round == 0 && p.rehypothesise {
-            // Every accepted block also seeds a ball of all points around it: a block
-            // fitted from part of its points (a wrong pose on a fragment) meets a
-            // hypothesis that explains more and loses in step 2.
-            for f in blocks.iter().filter(|f| !settled.contains(&f.id)) {
-                let c = f.position().as_vec3();
-                let r = 0.8 * reach;
-                let found = survey.tree.query(&c.to_array()).within::<SquaredEuclidean<f32>>(r * r).unsorted().execute();
-                let mut ball: Vec<u32> = found.iter().map(|n| n.item).filter(|&i| seeds.get(i as usize).copied().unwrap_or(false)).collect();
-                // Where the accepted blocks explain nearly everything around, there is
-                // nothing for a competing hypothesis to win.
-                let unexplained = ball.iter().filter(|&&i| labels[i as usize] < 0).count();
-                let mbes = ball.iter().filter(|&&i| survey.is_mbes(i)).count();
-                let always = p.rehypothesise_mbes && mbes * 2 > ball.len();
-                if ball.len() >= 2 * p.min_points && (always || unexplained as f32 > p.rehypothesise_unexplained * ball.len() as f32) {
-                    ball.sort_unstable();
-                    balls.push(ball);
+            if round == 0 && p.rehypothesise {
+                // Every accepted block also seeds a ball of all points around it: a block
+                // fitted from part of its points (a wrong pose on a fragment) meets a
+                // hypothesis that explains more and loses in step 2.
+                for f in blocks.iter().filter(|f| !settled.contains(&f.id)) {
+                    let c = f.position().as_vec3();
+                    let r = 0.8 * reach;
+                    let found = survey.tree.query(&c.to_array()).within::<SquaredEuclidean<f32>>(r * r).unsorted().execute();
+                    let mut ball: Vec<u32> = found.iter().map(|n| n.item).filter(|&i| seeds.get(i as usize).copied().unwrap_or(false)).collect();
+                    // Where the accepted blocks explain nearly everything around, there is
+                    // nothing for a competing hypothesis to win.
+                    let unexplained = ball.iter().filter(|&&i| labels[i as usize] < 0).count();
+                    let mbes = ball.iter().filter(|&&i| survey.is_mbes(i)).count();
+                    let always = p.rehypothesise_mbes && mbes * 2 > ball.len();
+                    if ball.len() >= 2 * p.min_points && (always || unexplained as f32 > p.rehypothesise_unexplained * ball.len() as f32) {
+                        ball.sort_unstable();
+                        balls.push(ball);
+                    }
                 }
             }
-        }
+            balls
+        });
         let mut replaced_any = false;
         if p.rehypothesise_bigger {
-            let replaced = bigger_fits(survey, models, &blocks, &checked, &labels, &seeds, reach, p, refit);
+            let replaced = times.time("bigger types", || bigger_fits(survey, models, &blocks, &checked, &labels, &seeds, reach, p, refit));
             checked.extend(blocks.iter().map(|f| f.id));
             replaced_any = !replaced.is_empty();
             for (id, y) in replaced {
@@ -235,7 +257,7 @@ pub fn refine_around_settled(
                 }
             }
         }
-        let extra: Vec<Fitted> = balls.par_iter().enumerate().filter_map(|(k, pts)| {
+        let extra: Vec<Fitted> = times.time("ball fits", || balls.par_iter().enumerate().filter_map(|(k, pts)| {
             let r = choose(survey, models, refit(pts, next_id + k as i32, None), &labels, &foreground, p);
             if std::env::var_os("BLOCKSCAN_DEBUG_REFINE").is_some() {
                 let c = pts.iter().fold(Vec3::ZERO, |a, &i| a + survey.points[i as usize]) / pts.len().max(1) as f32;
@@ -245,7 +267,7 @@ pub fn refine_around_settled(
                 }
             }
             r
-        }).collect();
+        }).collect());
         next_id += balls.len() as i32;
         // A replaced block is judged and its points assigned again even when no ball was
         // fitted; a round that segments afresh is still to come.
@@ -254,10 +276,10 @@ pub fn refine_around_settled(
             break;
         }
         blocks.extend(extra);
-        (blocks, labels) = assign(survey, models, blocks, &mut polished, &mut judged, &mut seeds, &foreground, p);
+        (blocks, labels) = assign(survey, models, blocks, &mut polished, &mut judged, &mut seeds, &foreground, p, times);
     }
     if p.untangle {
-        turn::untangle(survey, models, &mut blocks, p);
+        times.time("untangle", || turn::untangle(survey, models, &mut blocks, p));
     }
     (blocks, labels)
 }

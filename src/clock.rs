@@ -6,6 +6,17 @@
 /// Clock ticks per second of `/proc` times (Linux's USER_HZ, 100 on every common build).
 const TICKS_PER_SECOND: f64 = 100.0;
 
+/// CPU seconds (user + system, all threads) this process has used so far; `None` where
+/// `/proc/self/stat` cannot be read (not Linux).
+pub fn process_cpu_s() -> Option<f64> {
+    let own = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let (_, rest) = own.rsplit_once(')')?;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let utime: u64 = fields.get(11)?.parse().ok()?;
+    let stime: u64 = fields.get(12)?.parse().ok()?;
+    Some((utime + stime) as f64 / TICKS_PER_SECOND)
+}
+
 /// One reading of the clocks.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CpuReading {
