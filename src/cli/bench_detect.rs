@@ -4,7 +4,8 @@
 
 use crate::cloud::{FieldValues, Input, Scene};
 use crate::pipeline::refine::RefineParams;
-use crate::pipeline::{DetectOptions, Segmentation, detect};
+use crate::pipeline::tiles::{TileChoice, TiledRun, detect_tiled};
+use crate::pipeline::{DetectOptions, Segmentation};
 use crate::segment::classical::RegionGrowing;
 use anyhow::{Result, bail};
 use glam::Vec3;
@@ -46,6 +47,13 @@ pub struct DetectBench {
     /// Seeded runs of pose and refinement (`detect --runs`).
     #[arg(long, default_value_t = 1)]
     pub runs: usize,
+    /// Side of the tiles (m, overlap included; `0`: the whole survey as one tile, as
+    /// `pipeline::detect` runs it). Default: `detect`'s.
+    #[arg(long, value_name = "M")]
+    pub tile_size: Option<f32>,
+    /// Tiles detected at once (`0`: one per core). With 1, each stage's CPU time is its own.
+    #[arg(long, default_value_t = 0)]
+    pub parallel_tiles: usize,
 }
 
 /// The values where `keep` is set.
@@ -185,27 +193,37 @@ pub fn run(args: DetectBench) -> Result<()> {
         clustering: None,
         runs: args.runs,
     };
+    let tiling = crate::pipeline::tiles::Tiling::for_types(&catalog, options.types.as_deref());
+    let tiling = crate::pipeline::tiles::Tiling { size_m: args.tile_size.unwrap_or(tiling.size_m), ..tiling };
     let clocks = crate::clock::CpuReading::now();
     let t = Instant::now();
-    let d = detect(&scene, &catalog, &args.catalog.display().to_string(), &options, &|_, _| {}, &cancel)?;
+    let run = TiledRun { tiling, choice: TileChoice::All, finished: Vec::new(), on_tile: &|_| Ok(()), progress: &|_| {}, labels: false, parallel_tiles: args.parallel_tiles };
+    let d = detect_tiled(&scene, &catalog, &args.catalog.display().to_string(), &options, run, &cancel)?;
     let total = t.elapsed().as_secs_f64();
     let cpu = clocks.zip(crate::clock::CpuReading::now()).map(|(a, b)| b.since(&a));
     let n = points.len();
-    println!("| {name} | {n} | segmentation | {} |", row(d.times.segment.as_secs_f64(), d.times.cpu.segment, n));
-    println!("| {name} | {n} | PPF models | {} |", row(d.times.models.as_secs_f64(), d.times.cpu.models, n));
-    println!("| {name} | {n} | pose + type ({} segments; survey normals) | {} |", d.segments, row(d.times.pose.as_secs_f64(), d.times.cpu.pose, n));
-    println!("| {name} | {n} | refinement ({} blocks) | {} |", d.plan.blocks.len(), row(d.times.refine.as_secs_f64(), d.times.cpu.refine, n));
+    let segments: usize = d.results.iter().map(|r| r.segments).sum();
+    let at_once = if args.parallel_tiles == 0 { rayon::current_num_threads() } else { args.parallel_tiles }.min(d.tiles);
+    // Tiles run at once overlap in time, and each stage's CPU reading then holds the
+    // others' work too: only the totals are exact.
+    let exact = at_once <= 1;
+    let stage = |wall: f64, cpu_s: f64| if exact { row(wall, cpu_s, n) } else { format!("{wall:.2} | | | ") };
+    println!("| {name} | {n} | segmentation | {} |", stage(d.times.segment.as_secs_f64(), d.times.cpu.segment));
+    println!("| {name} | {n} | PPF models | {} |", stage(d.times.models.as_secs_f64(), d.times.cpu.models));
+    println!("| {name} | {n} | pose + type ({segments} segments; survey normals) | {} |", stage(d.times.pose.as_secs_f64(), d.times.cpu.pose));
+    println!("| {name} | {n} | refinement ({} blocks) | {} |", d.plan.blocks.len(), stage(d.times.refine.as_secs_f64(), d.times.cpu.refine));
     for s in &d.refine_steps {
-        println!("| {name} | {n} | · {} (×{}) | {} |", s.step, s.calls, row(s.wall.as_secs_f64(), s.cpu_s, n));
+        println!("| {name} | {n} | · {} (×{}) | {} |", s.step, s.calls, stage(s.wall.as_secs_f64(), s.cpu_s));
     }
-    println!("| {name} | {n} | plan figures, loose blocks, labels | {} |", row(d.times.plan.as_secs_f64(), d.times.cpu.plan, n));
+    println!("| {name} | {n} | plan figures, loose blocks, labels | {} |", stage(d.times.plan.as_secs_f64(), d.times.cpu.plan));
     match cpu {
-        Some(u) => {
-            println!("| {name} | {n} | **detect, total** | {} |", row(total, u.process_s, n));
-            // Wall times of two runs compare only where both had the machine to themselves.
-            println!("\nmachine time the host took (steal) / other processes used: {:.1} % / {:.1} %; {} threads", 100.0 * u.steal, 100.0 * u.others, rayon::current_num_threads());
-        }
+        Some(u) => println!("| {name} | {n} | **detect, total** | {} |", row(total, u.process_s, n)),
         None => println!("| {name} | {n} | **detect, total** | {total:.2} | | | {:.0} |", n as f64 / total.max(1e-9)),
+    }
+    println!("\n{} tile(s) of {:.1} m (overlap {:.1} m), {at_once} at once; {} threads{}", d.tiles, tiling.size_m, tiling.overlap_m, rayon::current_num_threads(), if exact { "" } else { "; stage times are summed over the tiles" });
+    if let Some(u) = cpu {
+        // Wall times of two runs compare only where both had the machine to themselves.
+        println!("machine time the host took (steal) / other processes used: {:.1} % / {:.1} %", 100.0 * u.steal, 100.0 * u.others);
     }
     Ok(())
 }

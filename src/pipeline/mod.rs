@@ -9,6 +9,7 @@ pub mod loose;
 pub mod refine;
 pub mod screen;
 pub mod snap;
+pub mod tiles;
 
 use crate::catalog::Catalog;
 use crate::pose::batch::{FitOptions, Segment, fit_all, load_models};

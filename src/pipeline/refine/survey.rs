@@ -129,19 +129,27 @@ impl<'a> Survey<'a> {
             }
             i
         }
-        for i in 0..n {
-            if !mask.get(i).copied().unwrap_or(false) {
-                continue;
-            }
-            let found = self.tree.query(&self.points[i].to_array()).within::<SquaredEuclidean<f32>>(link * link).unsorted().execute();
-            for nb in found {
-                let j = nb.item as usize;
-                if j != i && mask.get(j).copied().unwrap_or(false) {
-                    let (a, b) = (root(&mut parent, i as u32), root(&mut parent, j as u32));
-                    if a != b {
-                        parent[a.max(b) as usize] = a.min(b);
-                    }
+        // The links (each once, from the lower index) are found in parallel, in chunks of
+        // points; the union is order-free (a component's root is its lowest index), so the
+        // result does not depend on the threads.
+        use rayon::prelude::*;
+        let masked = |i: usize| mask.get(i).copied().unwrap_or(false);
+        const CHUNK: usize = 4096;
+        let links: Vec<Vec<(u32, u32)>> = (0..n.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let mut out = Vec::new();
+                for i in (c * CHUNK..((c + 1) * CHUNK).min(n)).filter(|&i| masked(i)) {
+                    let found = self.tree.query(&self.points[i].to_array()).within::<SquaredEuclidean<f32>>(link * link).unsorted().execute();
+                    out.extend(found.iter().map(|nb| nb.item as usize).filter(|&j| j > i && masked(j)).map(|j| (i as u32, j as u32)));
                 }
+                out
+            })
+            .collect();
+        for (i, j) in links.into_iter().flatten() {
+            let (a, b) = (root(&mut parent, i), root(&mut parent, j));
+            if a != b {
+                parent[a.max(b) as usize] = a.min(b);
             }
         }
         let mut ids = std::collections::HashMap::new();
