@@ -15,6 +15,7 @@ pub mod design;
 pub mod eval;
 pub mod fs;
 pub mod geom;
+pub mod interrupt;
 pub mod pipeline;
 pub mod placement;
 pub mod plan;

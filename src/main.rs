@@ -20,7 +20,13 @@ const TOP_EXAMPLES: &str = "Examples:
 const DETECT_EXAMPLES: &str = "Examples:
   blockscan detect uav:survey.ply mbes:soundings.xyz --out plan.json
   blockscan detect survey.laz --types TP4,TP8 --out plan.csv --labels labelled.ply
-  blockscan detect survey.ply --classical --out baseline.json   # the region-growing baseline";
+  blockscan detect survey.ply --classical --out baseline.json   # the region-growing baseline
+  blockscan detect big.laz --out plan.json --resume             # go on after a stop (Ctrl-C, kill)
+  blockscan detect big.laz --tiles-of 4 --tile 2 --out share2.json   # one share; then `blockscan merge`";
+
+const MERGE_EXAMPLES: &str = "Examples:
+  blockscan detect survey.laz --tiles-of 4 --tile 0 --out share0.json   # and shares 1, 2, 3 elsewhere
+  blockscan merge share0.json share1.json share2.json share3.json --out plan.json";
 
 #[derive(Subcommand, Debug)]
 enum Command {
@@ -34,6 +40,9 @@ enum Command {
     /// The whole job: segmentation, pose and type of every block, as a plan.
     #[command(after_help = DETECT_EXAMPLES)]
     Detect(cli::detect::DetectArgs),
+    /// Join the share plans of `detect --tiles-of N --tile K` into one plan.
+    #[command(after_help = MERGE_EXAMPLES)]
+    Merge(cli::merge::MergeArgs),
     /// Synthetic breakwater scenes: physics stacking, UAV/MBES simulation, truth plans.
     Synth(cli::synth::SynthArgs),
     /// Train the segmentation network on synthetic scenes.
@@ -66,6 +75,7 @@ fn main() -> std::process::ExitCode {
         Some(Command::Convert(a)) => cli::convert::run(a),
         Some(Command::Blocks(a)) => cli::blocks::run(a),
         Some(Command::Detect(a)) => cli::detect::run(a),
+        Some(Command::Merge(a)) => cli::merge::run(a),
         Some(Command::Synth(a)) => cli::synth::run(a),
         Some(Command::Render(a)) => cli::render::run(a),
         #[cfg(feature = "learn")]

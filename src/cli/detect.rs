@@ -6,15 +6,16 @@ use super::sensor_arg;
 use crate::cloud::parse_inputs;
 use crate::cloud::{Cloud, Field, FieldValues, Scene, Sensor, write_ply};
 use crate::pipeline::refine::RefineParams;
-use crate::pipeline::{DetectOptions, Segmentation, Stage, detect};
+use crate::pipeline::journal::{SurveyRun, detect_survey, journal_path, write_share};
+use crate::pipeline::tiles::{TileChoice, TileProgress};
+use crate::pipeline::{DetectOptions, DetectTimes, Segmentation};
 use crate::plan::write_plan;
 use crate::shipped::{ModelSource, Provenance, load_catalog};
 use crate::segment::classical::RegionGrowing;
 use anyhow::Result;
-use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use indicatif::{ProgressBar, ProgressStyle};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 /// Arguments of `blockscan detect`.
@@ -76,6 +77,28 @@ pub struct DetectArgs {
     /// blocks and work on the rest, so each costs about half a run.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=9))]
     pub runs: u16,
+    /// Side of the square tiles the survey is detected in, overlap included (m; `0`: the
+    /// whole survey as one tile). Default: 14 diameters of the largest candidate type. Each
+    /// tile keeps the blocks whose centre lies in its core; tiles run in parallel.
+    #[arg(long, value_name = "M")]
+    pub tile_size: Option<f32>,
+    /// Overlap of neighbouring tiles (m). Default: 3 diameters of the largest candidate type.
+    #[arg(long, value_name = "M")]
+    pub tile_overlap: Option<f32>,
+    /// Deal the tiles into N shares and detect only share `--tile K`: writes a share plan
+    /// (a plan with its tiles) that `blockscan merge` joins with the other shares.
+    #[arg(long, value_name = "N", requires = "tile", value_parser = clap::value_parser!(u32).range(1..))]
+    pub tiles_of: Option<u32>,
+    /// The share to detect (0 to N−1) of `--tiles-of N`.
+    #[arg(long, value_name = "K", requires = "tiles_of")]
+    pub tile: Option<u32>,
+    /// Go on from the tile journal beside `--out` (`OUT.tiles.jsonl`, written as each tile
+    /// finishes): tiles it holds are not detected again. Same inputs and options required.
+    #[arg(long)]
+    pub resume: bool,
+    /// Tiles detected at once (`0`: one per core). Fewer hold less working memory.
+    #[arg(long, default_value_t = 0)]
+    pub parallel_tiles: usize,
 }
 
 /// The segmentation asked for: `--segments-from FIELD`, `--classical`, `--model DIR`, or
@@ -88,6 +111,26 @@ fn segmentation(args: &DetectArgs) -> Segmentation {
         return Segmentation::Classical(RegionGrowing::default());
     }
     Segmentation::Network(ModelSource::from_option(args.model.as_deref()))
+}
+
+/// What the closing table reports.
+struct Found<'a> {
+    plan: &'a crate::plan::Plan,
+    segments: usize,
+    skipped: usize,
+    screen: Option<&'a crate::pipeline::screen::TypeScreen>,
+    times: DetectTimes,
+}
+
+/// A duration for people: seconds, minutes or hours.
+fn human(s: f64) -> String {
+    if s < 90.0 {
+        format!("{s:.0} s")
+    } else if s < 5400.0 {
+        format!("{:.0} min", s / 60.0)
+    } else {
+        format!("{:.1} h", s / 3600.0)
+    }
 }
 
 /// Runs `blockscan detect`.
@@ -113,34 +156,50 @@ pub fn run(args: DetectArgs) -> Result<()> {
         clustering: args.clustering,
         runs: usize::from(args.runs),
     };
-    let bars = MultiProgress::new();
-    let style = ProgressStyle::with_template("{prefix:>8} {bar:40} {percent:>3}%  {elapsed}").unwrap_or_else(|_| ProgressStyle::default_bar());
-    let seg_bar = bars.add(ProgressBar::new(1000).with_style(style.clone()).with_prefix("segment"));
-    let pose_bar = bars.add(ProgressBar::new(1000).with_style(style.clone()).with_prefix("pose"));
-    let refine_bar = bars.add(ProgressBar::new(1000).with_style(style).with_prefix("refine"));
-    let progress = |stage: Stage, f: f32| {
-        let bar = match stage {
-            Stage::Segment => &seg_bar,
-            Stage::Pose => &pose_bar,
-            Stage::Refine => &refine_bar,
-        };
-        bar.set_position((f.clamp(0.0, 1.0) * 1000.0) as u64);
+    let tiling = crate::pipeline::tiles::Tiling::for_types(&catalog, options.types.as_deref());
+    let tiling = crate::pipeline::tiles::Tiling { size_m: args.tile_size.unwrap_or(tiling.size_m), overlap_m: args.tile_overlap.unwrap_or(tiling.overlap_m) };
+    let choice = match (args.tiles_of, args.tile) {
+        (Some(n), Some(k)) if k < n => TileChoice::Share { shares: n as usize, share: k as usize },
+        (Some(n), Some(k)) => anyhow::bail!("--tile {k} is not a share of --tiles-of {n} (0 to {})", n - 1),
+        _ => TileChoice::All,
     };
-    let cancel = AtomicBool::new(false);
-    let found = detect(&scene, &catalog, &catalog.path.display().to_string(), &options, &progress, &cancel)?;
-    seg_bar.finish_and_clear();
-    pose_bar.finish_and_clear();
-    refine_bar.finish_and_clear();
+    let share = choice != TileChoice::All;
     let csv = args.out.extension().is_some_and(|e| e.eq_ignore_ascii_case("csv"));
-    if csv { crate::plan::write_plan_csv(&args.out, &found.plan)? } else { write_plan(&args.out, &found.plan)? }
-    if let Some(path) = &args.labels {
+    if share && csv {
+        anyhow::bail!("{}: a share is written as a JSON plan (with its tiles, for `blockscan merge`)", args.out.display());
+    }
+    if share && args.labels.is_some() {
+        anyhow::bail!("--labels needs every tile: run without --tiles-of to write them");
+    }
+    let bar = ProgressBar::new(1).with_style(ProgressStyle::with_template("{prefix:>8} {bar:40} {pos}/{len} tiles  {msg}  {elapsed}").unwrap_or_else(|_| ProgressStyle::default_bar())).with_prefix("detect");
+    let progress = |p: TileProgress| {
+        bar.set_length(p.total as u64);
+        bar.set_position(p.done as u64);
+        let left = p.left.map_or(String::new(), |l| format!(", about {} left", human(l.as_secs_f64())));
+        bar.set_message(format!("{} blocks{left}", p.blocks));
+    };
+    let cancel = crate::interrupt::install();
+    let run = SurveyRun { tiling, choice: choice.clone(), journal: Some(journal_path(&args.out)), resume: args.resume, labels: args.labels.is_some(), parallel_tiles: args.parallel_tiles, progress: &progress };
+    let done = detect_survey(&scene, &catalog, &catalog.path.display().to_string(), &options, run, cancel);
+    bar.finish_and_clear();
+    let done = done?;
+    let tiled = &done.detection;
+    if share {
+        write_share(&args.out, &tiled.plan, &done.header, &tiled.results)?;
+    } else if csv {
+        crate::plan::write_plan_csv(&args.out, &tiled.plan)?
+    } else {
+        write_plan(&args.out, &tiled.plan)?
+    }
+    if let (Some(path), Some(labels)) = (&args.labels, &tiled.labels) {
         let mut cloud = Cloud::new(Sensor::Other);
         for c in &scene.clouds {
             cloud.points.extend_from_slice(&c.points);
         }
-        cloud.fields.push(Field { name: "instance".into(), values: FieldValues::Int(found.labels.clone()) });
+        cloud.fields.push(Field { name: "instance".into(), values: FieldValues::Int(labels.clone()) });
         write_ply(path, scene.origin, &cloud)?;
     }
+    let found = Found { plan: &tiled.plan, segments: tiled.results.iter().map(|r| r.segments).sum(), skipped: tiled.results.iter().map(|r| r.skipped.len()).sum(), screen: tiled.screen.as_ref(), times: tiled.times };
     // Closing table: blocks per type with their median fitness, and time per stage.
     let mut by_type: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     for b in &found.plan.blocks {
@@ -157,19 +216,26 @@ pub fn run(args: DetectArgs) -> Result<()> {
         scene.len(),
         found.segments,
         found.plan.blocks.len(),
-        found.skipped.len(),
+        found.skipped,
         args.out.display()
     );
+    let ran = tiled.results.len() - done.resumed;
+    match (&done.journal, share) {
+        (Some(j), true) => println!("share {} of {}: {} of {} tiles ({ran} detected, {} from the journal {}); join the shares with `blockscan merge`", args.tile.unwrap_or(0), args.tiles_of.unwrap_or(1), tiled.results.len(), tiled.tiles, done.resumed, j.display()),
+        (Some(j), false) => println!("{} tiles ({ran} detected, {} from the journal); journal {}", tiled.tiles, done.resumed, j.display()),
+        (None, _) => {}
+    }
     println!("{}", provenance.line());
-    if let Some(screen) = &found.screen {
+    if let Some(screen) = found.screen {
         println!("{}", screen.summary("--types or --all-types to choose"));
     }
     println!(
-        "time: read {read_s:.2} s, segment {:.2} s, PPF models {:.2} s, pose + type {:.2} s, refine {:.2} s, total {:.2} s",
+        "time: read {read_s:.2} s, segment {:.2} s, PPF models {:.2} s, pose + type {:.2} s, refine {:.2} s{}, total {:.2} s",
         found.times.segment.as_secs_f64(),
         found.times.models.as_secs_f64(),
         found.times.pose.as_secs_f64(),
         found.times.refine.as_secs_f64(),
+        if ran > 1 { format!(" (stages summed over the {ran} tiles detected)") } else { String::new() },
         started.elapsed().as_secs_f64()
     );
     Ok(())

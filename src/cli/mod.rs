@@ -13,6 +13,7 @@ pub mod fit;
 #[cfg(feature = "gui")]
 pub mod gui;
 pub mod info;
+pub mod merge;
 pub mod render;
 pub mod supplement;
 pub mod synth;

@@ -5,6 +5,7 @@
 //! re-assign the points, duplicates go, leftovers are fitted again) → a plan and per-point
 //! labels. Stages report progress and stop at the next check when `cancel` is set.
 
+pub mod journal;
 pub mod loose;
 pub mod refine;
 pub mod screen;
