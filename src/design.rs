@@ -54,6 +54,8 @@ struct DesignFile {
     profile: Vec<[f64; 2]>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     chainage: Option<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    packing: Option<f64>,
 }
 
 /// Why a design file could not be used. Every message names the file and, where it
@@ -103,6 +105,9 @@ pub struct Design {
     pub profile: Vec<(f64, f64)>,
     /// The stretch to plan: (from, to) chainage (m), `0 ≤ from < to ≤` axis length.
     pub chainage: (f64, f64),
+    /// The packing density the armour is specified at (blocks × Dn² per m² of armour
+    /// surface); `None`: the catalog's nominal for the type.
+    pub packing: Option<f64>,
     /// Unit vector along the axis.
     along: DVec2,
     /// Unit vector towards positive offsets.
@@ -172,7 +177,21 @@ impl Design {
             Side::Right => right,
             Side::Left => -right,
         };
-        Ok(Design { path: path.to_path_buf(), start, end, seaward, profile, chainage, along, across })
+        Ok(Design { path: path.to_path_buf(), start, end, seaward, profile, chainage, packing: None, along, across })
+    }
+
+    /// The design with a specified packing density (blocks × Dn² per m²); `Err` when it is
+    /// not a positive number.
+    pub fn with_packing(mut self, packing: f64) -> Result<Design, DesignError> {
+        if !(packing.is_finite() && packing > 0.0) {
+            return Err(DesignError::Field {
+                path: self.path.clone(),
+                field: "packing",
+                message: format!("must be a positive number (blocks × Dn² per m²), not {packing}"),
+            });
+        }
+        self.packing = Some(packing);
+        Ok(self)
     }
 
     /// Parses the TOML text of a design file; `path` names it in errors.
@@ -187,7 +206,11 @@ impl Design {
             });
         }
         let profile = file.profile.iter().map(|p| (p[0], p[1])).collect();
-        Design::new(path, file.axis, file.seaward, profile, file.chainage.map(|c| (c[0], c[1])))
+        let design = Design::new(path, file.axis, file.seaward, profile, file.chainage.map(|c| (c[0], c[1])))?;
+        match file.packing {
+            Some(p) => design.with_packing(p),
+            None => Ok(design),
+        }
     }
 
     /// Reads and validates a design file.
@@ -204,6 +227,7 @@ impl Design {
             seaward: self.seaward,
             profile: self.profile.iter().map(|&(o, z)| [o, z]).collect(),
             chainage: Some([self.chainage.0, self.chainage.1]),
+            packing: self.packing,
         };
         // Serialising plain numbers and strings cannot fail; an empty string would be refused on reading.
         toml::to_string(&file).unwrap_or_default()
@@ -358,6 +382,9 @@ chainage = [0.0, 12.0]
         let d = parse(GOOD).expect("good");
         let again = parse(&d.to_toml()).expect("round trip");
         assert_eq!(again, d);
+        let packed = parse(&format!("{GOOD}packing = 0.95\n")).expect("with packing");
+        assert_eq!(packed.packing, Some(0.95));
+        assert_eq!(parse(&packed.to_toml()).expect("round trip"), packed);
     }
 
     #[test]
@@ -377,6 +404,8 @@ chainage = [0.0, 12.0]
             ("seaward = \"right\"", "seaward = \"east\"", "unknown variant `east`"),
             ("chainage = [0.0, 12.0]", "chainage = [0.0, 12.0]\nslope = 1.5", "unknown field `slope`"),
             ("seaward = \"right\"\n", "", "missing field `seaward`"),
+            ("chainage = [0.0, 12.0]", "chainage = [0.0, 12.0]\npacking = -1.0", "packing: must be a positive number"),
+            ("chainage = [0.0, 12.0]", "chainage = [0.0, 12.0]\npacking = nan", "packing: must be a positive number"),
         ];
         for (from, to, expected) in cases {
             assert!(GOOD.contains(from), "case setup: {from}");

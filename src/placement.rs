@@ -1,7 +1,7 @@
 //! Placement checks of a stacking plan: which blocks touch which (parry, on the posed
 //! meshes), whether a block rests on at least two others or the ground, how far each block
 //! stands outside the design profile, and the packing density per stretch of chainage
-//! against the catalog's nominal packing.
+//! against the design's packing (or the catalog's nominal).
 
 use crate::catalog::Catalog;
 use crate::design::Design;
@@ -65,8 +65,8 @@ pub struct PackingBin {
     pub area_m2: f64,
     /// Σ Dn² / area of the blocks found (Dn = volume^(1/3)).
     pub packing: f64,
-    /// The nominal packing of the catalog for those blocks' types (area-weighted by Dn²),
-    /// if the catalog gives it for every one.
+    /// The packing the design specifies, else the catalog's nominal for those blocks' types
+    /// (area-weighted by Dn²) if the catalog gives it for every one.
     pub nominal: Option<f64>,
 }
 
@@ -160,7 +160,7 @@ pub fn packing_by_chainage(plan: &Plan, catalog: &Catalog, design: &Design, widt
                 blocks,
                 area_m2: area,
                 packing: if area > 0.0 { dn2 / area } else { 0.0 },
-                nominal: (blocks > 0 && all_known).then(|| weighted / dn2),
+                nominal: design.packing.or_else(|| (blocks > 0 && all_known).then(|| weighted / dn2)),
             }
         })
         .collect()
@@ -233,5 +233,8 @@ mod tests {
         let dn2 = c.get("TP4").expect("TP4").volume.cbrt().powi(2);
         assert!((bins[0].packing - dn2 / 20.0).abs() < 1e-9);
         assert_eq!(bins[0].nominal, Some(1.04));
+        // A packing the design specifies replaces the catalog's.
+        let specified = design.clone().with_packing(0.9).expect("packing");
+        assert_eq!(packing_by_chainage(&p, &c, &specified, 5.0)[0].nominal, Some(0.9));
     }
 }

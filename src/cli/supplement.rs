@@ -25,8 +25,9 @@ surface. The ground is the survey points no as-built block explains (--clouds), 
 design profile lowered by the layer thickness (--layer-thickness-m, default 2 x 1.04 x Dn
 of the new type). New blocks are dropped by physics (rapier) above the deepest short cell,
 one at a time with a seeded random orientation, and kept when they come to rest inside
-the stretch, reach no deeper than 2 cm into another block (mesh check) and rest on two
-blocks or the ground; until no cell is short or --max-failed drops in a row were not kept.
+the stretch, reach no deeper than --max-penetration-m into another block (mesh check), rest
+on two blocks or the ground, and put at least 30 % of their volume where blocks are
+missing; until no cell is short or --max-failed drops in a row were not kept.
 
 SUPPLEMENT.json is a blockscan-plan/1 plan of the new blocks only (status supplemental,
 ids after the as-built's largest) with a `summary` object: count, total_mass_t, per_5m,
@@ -70,6 +71,9 @@ pub struct SupplementArgs {
     /// below the design surface.
     #[arg(long, default_value_t = 0.25)]
     pub tolerance_rel: f64,
+    /// A new block is rejected when it reaches deeper than this (m) into another block.
+    #[arg(long, default_value_t = supplement::PlaceParams::default().max_penetration_m)]
+    pub max_penetration_m: f64,
     /// Armour layer thickness (m) under the design surface, for the ground where the survey
     /// says nothing (default 2 x 1.04 x Dn of the new type).
     #[arg(long)]
@@ -104,6 +108,7 @@ pub fn run(args: SupplementArgs) -> Result<()> {
     let mut params = SupplementParams::new(args.type_name.clone(), args.seed);
     params.cell_rel = args.cell_rel;
     params.tolerance_rel = args.tolerance_rel;
+    params.place.max_penetration_m = args.max_penetration_m;
     params.layer_thickness_m = args.layer_thickness_m;
     params.explained_m = args.explained_m;
     params.place.max_failed = args.max_failed;
@@ -163,25 +168,75 @@ pub struct SupplementBench {
     /// Block type of the armour and of the new blocks.
     #[arg(long = "type", default_value = "TP2")]
     pub type_name: String,
-    /// Seed of the scene (and of the placement).
+    /// Seed of the first scene (and of its placement).
     #[arg(long, default_value_t = 21)]
     pub seed: u64,
+    /// Scenes, of seeds `--seed`, `--seed` + 1, ...
+    #[arg(long, default_value_t = 1)]
+    pub scenes: u64,
     /// Measure the holed scene with the UAV and take the ground from its points (else the
     /// design profile minus the layer thickness).
     #[arg(long)]
     pub clouds: bool,
-    /// Write the case here: `before.ply` (UAV cloud of the holed scene), `as_built.json`,
-    /// `design.toml`, `supplement.json`, `after.json` (as-built + supplemental blocks).
+    /// Share of the block height a cell may lie below the design (as `supplement --tolerance-rel`).
+    #[arg(long, default_value_t = 0.25)]
+    pub tolerance_rel: f64,
+    /// Write the first scene's case here: `before.ply` (UAV cloud of the holed scene),
+    /// `as_built.json`, `design.toml`, `supplement.json`, `after.json` (as-built +
+    /// supplemental blocks).
     #[arg(long)]
     pub keep: Option<PathBuf>,
 }
 
-/// Runs `blockscan bench supplement`: a synthetic armour, a patch of its top layer taken
-/// out, and `supplement` timed on it and on the untouched scene.
+/// Runs `blockscan bench supplement`: synthetic armours, a patch of each one's top layer
+/// taken out, and `supplement` timed on the holed and on the untouched scene.
 pub fn run_bench(args: SupplementBench) -> Result<()> {
+    let catalog = crate::shipped::load_catalog(None).context("loading the built-in catalog")?;
+    println!(
+        "| supplement bench: {} {}, {} taken out | design above the section (m) | new, untouched | new, holed | net | net / taken out | time, holed (s) |",
+        args.blocks, args.type_name, args.remove
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|");
+    let mut errors = Vec::new();
+    for k in 0..args.scenes.max(1) {
+        let seed = args.seed + k;
+        let keep = if k == 0 { args.keep.as_deref() } else { None };
+        let r = bench_scene(&args, &catalog, seed, keep)?;
+        let net = r.holed as f64 - r.untouched as f64;
+        let ratio = if r.removed > 0 { net / r.removed as f64 } else { f64::NAN };
+        errors.push((ratio - 1.0).abs());
+        println!(
+            "| seed {seed} ({} blocks, {} taken out{}) | {:.2} | {} | {} | {net:+.0} | {ratio:.2} | {:.1} |",
+            r.blocks,
+            r.removed,
+            if args.clouds { ", ground from the points" } else { "" },
+            r.armour_m,
+            r.untouched,
+            r.holed,
+            r.seconds
+        );
+        eprintln!("  seed {seed}: {}", r.placement);
+    }
+    let within = errors.iter().filter(|e| **e <= 0.25).count();
+    let mean = errors.iter().sum::<f64>() / errors.len() as f64;
+    println!("\n{within} of {} scenes within 25 % of the number taken out; mean |net / taken out − 1| = {mean:.2}", errors.len());
+    Ok(())
+}
+
+/// One bench scene's figures.
+struct BenchScene {
+    blocks: usize,
+    removed: usize,
+    armour_m: f64,
+    untouched: usize,
+    holed: usize,
+    seconds: f64,
+    placement: String,
+}
+
+fn bench_scene(args: &SupplementBench, catalog: &crate::catalog::Catalog, seed: u64, keep_dir: Option<&Path>) -> Result<BenchScene> {
     use crate::supplement::synth_case;
     use crate::synth::{Placement, Sensors, SynthConfig, make_scene};
-    let catalog = crate::shipped::load_catalog(None).context("loading the built-in catalog")?;
     let Some(block_type) = catalog.get(&args.type_name) else {
         anyhow::bail!("--type {}: not in the built-in catalog", args.type_name);
     };
@@ -195,47 +250,30 @@ pub fn run_bench(args: SupplementBench) -> Result<()> {
     };
     // No water: the UAV sees the whole slope.
     config.profile.water_level_m = -20.0;
-    let t0 = Instant::now();
-    let scene = make_scene(&catalog, &config, args.seed)?;
-    let scene_s = t0.elapsed().as_secs_f64();
-    let truth = scene.truth_plan(&catalog, crate::shipped::CATALOG_NAME, origin);
-    let (design, armour_m) = synth_case::design_at_armour_top(&scene.section, &truth, &catalog, &args.type_name, origin).map_err(|e| anyhow!(e))?;
+    let scene = make_scene(catalog, &config, seed)?;
+    let truth = scene.truth_plan(catalog, crate::shipped::CATALOG_NAME, origin);
+    let (design, armour_m) = synth_case::design_at_armour_top(&scene.section, &truth, catalog, &args.type_name, origin).map_err(|e| anyhow!(e))?;
     let removed = synth_case::top_layer_patch(&scene, &design, origin, args.remove);
     let mut as_built = truth.clone();
     as_built.blocks.retain(|b| !removed.contains(&(b.id as usize - 1)));
     let keep: Vec<usize> = (0..scene.blocks.len()).filter(|i| !removed.contains(i)).collect();
-    let holed = if args.clouds || args.keep.is_some() {
-        Some(synth_case::measured_without(&scene, &config, &[&block_type.mesh], &keep, args.seed).map_err(|e| anyhow!(e))?)
+    let holed = if args.clouds || keep_dir.is_some() {
+        Some(synth_case::measured_without(&scene, &config, &[&block_type.mesh], &keep, seed).map_err(|e| anyhow!(e))?)
     } else {
         None
     };
     let survey = if args.clouds { holed.as_ref().map(|h| synth_case::survey_of(h, origin)) } else { None };
-    let params = SupplementParams::new(args.type_name.clone(), args.seed);
-    let t1 = Instant::now();
-    let untouched = supplement::supplement(&truth, &design, &catalog, None, &params)?;
-    let untouched_s = t1.elapsed().as_secs_f64();
-    let t2 = Instant::now();
-    let filled = supplement::supplement(&as_built, &design, &catalog, survey.as_ref(), &params)?;
-    let filled_s = t2.elapsed().as_secs_f64();
-    println!(
-        "| supplement bench ({} {}, seed {}; design {armour_m:.2} m above the section) | blocks | new | time (s) |",
-        scene.blocks.len(),
-        args.type_name,
-        args.seed
-    );
-    println!("|---|---:|---:|---:|");
-    println!("| synthetic scene (stacking + UAV) | {} | | {scene_s:.1} |", scene.blocks.len());
-    println!("| supplement, untouched | {} | {} | {untouched_s:.1} |", truth.blocks.len(), untouched.summary.count);
-    println!(
-        "| supplement, {} taken out{} | {} | {} | {filled_s:.1} |",
-        removed.len(),
-        if args.clouds { " (ground from the points)" } else { "" },
-        as_built.blocks.len(),
-        filled.summary.count
-    );
+    let mut params = SupplementParams::new(args.type_name.clone(), seed);
+    params.tolerance_rel = args.tolerance_rel;
+    // The untouched scene is measured by the same sensors when the holed one is.
+    let survey_untouched = if args.clouds { Some(synth_case::survey_of(&scene, origin)) } else { None };
+    let untouched = supplement::supplement(&truth, &design, catalog, survey_untouched.as_ref(), &params)?;
+    let started = Instant::now();
+    let filled = supplement::supplement(&as_built, &design, catalog, survey.as_ref(), &params)?;
+    let seconds = started.elapsed().as_secs_f64();
     let p = &filled.summary.placement;
-    println!(
-        "\ndrops {} (kept {}, unsettled {}, lost {}, overlapping {}, unsupported {}, no help {}), {} steps; stopped: {}; cells short {} → {}",
+    let placement = format!(
+        "drops {} (kept {}, unsettled {}, lost {}, overlapping {}, unsupported {}, no help {}), {} steps; stopped: {}; cells short {} → {}",
         p.drops,
         p.kept,
         p.unsettled,
@@ -246,11 +284,11 @@ pub fn run_bench(args: SupplementBench) -> Result<()> {
         p.steps,
         p.stopped,
         filled.summary.deficit_before.cells_short,
-        filled.summary.remaining_deficit.cells_short
+        filled.summary.remaining_deficit.cells_short,
     );
-    if let (Some(dir), Some(holed)) = (&args.keep, &holed) {
+    if let (Some(dir), Some(holed)) = (keep_dir, &holed) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let entry = crate::synth::write::write_scene(holed, &catalog, crate::shipped::CATALOG_NAME, dir, "before", origin, Default::default())?;
+        crate::synth::write::write_scene(holed, catalog, crate::shipped::CATALOG_NAME, dir, "before", origin, Default::default())?;
         crate::plan::write_plan(&dir.join("as_built.json"), &as_built)?;
         crate::fs::write_bytes_atomic(&dir.join("design.toml"), design.to_toml().as_bytes())
             .with_context(|| format!("writing {}", dir.join("design.toml").display()))?;
@@ -258,7 +296,14 @@ pub fn run_bench(args: SupplementBench) -> Result<()> {
         let mut after = as_built.clone();
         after.blocks.extend(filled.plan.blocks.iter().cloned());
         crate::plan::write_plan(&dir.join("after.json"), &after)?;
-        println!("case written to {} (cloud {})", dir.display(), entry.clouds.join(", "));
     }
-    Ok(())
+    Ok(BenchScene {
+        blocks: scene.blocks.len(),
+        removed: removed.len(),
+        armour_m,
+        untouched: untouched.summary.count,
+        holed: filled.summary.count,
+        seconds,
+        placement,
+    })
 }
