@@ -71,7 +71,9 @@ fn shares_merged_and_a_resumed_run_give_the_whole_runs_plan() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("tiles are in none of the shares: 1"), "{}", String::from_utf8_lossy(&out.stderr));
     let other = dir.path().join("other.json");
-    detect(&["--seed", "2", "--tiles-of", "2", "--tile", "1"], &other);
+    let mut share: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(shares.join("share-1.json")).expect("share 1")).expect("share JSON");
+    share["tiles"]["header"]["fingerprint"] = serde_json::Value::from("0".repeat(64));
+    std::fs::write(&other, share.to_string()).expect("write");
     let out = blockscan().arg("merge").arg(shares.join("share-0.json")).arg(&other).arg("--out").arg(&merged).output().expect("run");
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("another survey or other options"), "{}", String::from_utf8_lossy(&out.stderr));

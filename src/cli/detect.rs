@@ -15,6 +15,7 @@ use crate::segment::classical::RegionGrowing;
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::collections::BTreeMap;
+use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -172,10 +173,15 @@ pub fn run(args: DetectArgs) -> Result<()> {
         anyhow::bail!("--labels needs every tile: run without --tiles-of to write them");
     }
     let bar = ProgressBar::new(1).with_style(ProgressStyle::with_template("{prefix:>8} {bar:40} {pos}/{len} tiles  {msg}  {elapsed}").unwrap_or_else(|_| ProgressStyle::default_bar())).with_prefix("detect");
+    // Where stderr is no terminal (a batch job's log), a line per tile instead of the bar.
+    let lines = !std::io::stderr().is_terminal();
     let progress = |p: TileProgress| {
+        let left = p.left.map_or(String::new(), |l| format!(", about {} left", human(l.as_secs_f64())));
+        if lines {
+            eprintln!("detect: {}/{} tiles, {} blocks, {} elapsed{left}", p.done, p.total, p.blocks, human(p.elapsed.as_secs_f64()));
+        }
         bar.set_length(p.total as u64);
         bar.set_position(p.done as u64);
-        let left = p.left.map_or(String::new(), |l| format!(", about {} left", human(l.as_secs_f64())));
         bar.set_message(format!("{} blocks{left}", p.blocks));
     };
     let cancel = crate::interrupt::install();
