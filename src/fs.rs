@@ -1,5 +1,11 @@
 //! File-system helpers shared by every writer.
 
+/// Crash test: when this environment variable names a file (its name, without the
+/// folder), [`write_atomic`] aborts the process after that file's content is written and
+/// synced to its temporary file and before the rename, the window in which a plain writer
+/// would have left a half-written file. Unset in normal use.
+pub const ABORT_BEFORE_RENAME_ENV: &str = "BLOCKSCAN_TEST_ABORT_BEFORE_RENAME";
+
 use std::io::{self, BufWriter, Write};
 use std::path::Path;
 
@@ -22,6 +28,12 @@ where
         let mut w = BufWriter::with_capacity(1 << 20, tmp.as_file_mut());
         write(&mut w)?;
         w.flush()?;
+    }
+    if let Some(name) = std::env::var_os(ABORT_BEFORE_RENAME_ENV)
+        && path.file_name() == Some(name.as_os_str())
+    {
+        tmp.as_file().sync_all()?;
+        std::process::abort();
     }
     persist(tmp, path)
 }

@@ -176,9 +176,8 @@ fn an_export_killed_while_writing_leaves_the_previous_file_whole() {
     use blockscan::cloud::{Cloud, Sensor, write_ply};
     let dir = tempfile::tempdir().unwrap();
     let runtime = private_dir(&dir.path().join("xdg"));
-    // A cloud big enough that writing its labelled copy takes a while.
     let mut cloud = Cloud::new(Sensor::Uav);
-    let side = 1200;
+    let side = 200;
     for i in 0..side * side {
         let (x, y) = ((i % side) as f32 * 0.02, (i / side) as f32 * 0.02);
         cloud.points.push(glam::Vec3::new(x, y, 0.1 * (x * 0.7).sin()));
@@ -191,7 +190,9 @@ fn an_export_killed_while_writing_leaves_the_previous_file_whole() {
     let target = out_dir.join("labelled.ply");
     let previous = b"a previous export the user keeps".to_vec();
     std::fs::write(&target, &previous).unwrap();
-    let mut app = Command::new(bin())
+    // The process dies the moment the export's content is in its temporary file, before the
+    // rename: the last instant at which a crash can still hit the export.
+    let status = Command::new(bin())
         .args(["gui", "--headless", "--allow-errors", "--open"])
         .arg(&survey)
         .arg("--plan")
@@ -199,28 +200,19 @@ fn an_export_killed_while_writing_leaves_the_previous_file_whole() {
         .arg("--export")
         .arg(&target)
         .env("XDG_RUNTIME_DIR", &runtime)
+        .env(blockscan::fs::ABORT_BEFORE_RENAME_ENV, "labelled.ply")
         .stdout(Stdio::null())
         .stderr(Stdio::null())
-        .spawn()
+        .status()
         .unwrap();
-    // Kill the moment the export's temporary file appears beside the target.
-    let writing = || {
-        std::fs::read_dir(&out_dir).map(|d| d.flatten().any(|e| e.file_name().to_string_lossy().starts_with(".blockscan-"))).unwrap_or(false)
-    };
-    let start = Instant::now();
-    let mut caught = false;
-    while start.elapsed() < Duration::from_secs(240) {
-        if writing() {
-            kill(app.id());
-            caught = true;
-            break;
-        }
-        if app.try_wait().ok().flatten().is_some() {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    wait_child(&mut app, Duration::from_secs(10));
-    assert!(caught, "the export finished before it could be interrupted (make the cloud bigger)");
+    assert!(!status.success(), "the export was meant to die before its rename");
+    let temporary: Vec<PathBuf> = std::fs::read_dir(&out_dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with(".blockscan-")))
+        .collect();
+    assert_eq!(temporary.len(), 1, "the export had written its temporary file: {temporary:?}");
+    assert!(std::fs::metadata(&temporary[0]).unwrap().len() > 100_000, "with the whole labelled cloud in it");
     assert_eq!(std::fs::read(&target).unwrap(), previous, "the target is the previous file, whole");
 }
