@@ -56,7 +56,7 @@ impl Tiling {
 
     /// [`Tiling::for_diameter`] of the largest of `types` in the catalog (every type when `None`).
     pub fn for_types(catalog: &Catalog, types: Option<&[String]>) -> Tiling {
-        let d = catalog.blocks.iter().filter(|b| types.is_none_or(|t| t.iter().any(|n| *n == b.name))).map(|b| b.diameter).fold(0.0, f64::max);
+        let d = catalog.blocks.iter().filter(|b| types.is_none_or(|t| t.contains(&b.name))).map(|b| b.diameter).fold(0.0, f64::max);
         Tiling::for_diameter(d)
     }
 
@@ -69,7 +69,9 @@ impl Tiling {
             hi = hi.max(*p);
         }
         let fits = hi.x - lo.x <= self.size_m && hi.y - lo.y <= self.size_m;
-        if points.is_empty() || !(self.size_m > self.overlap_m) || fits {
+        // A size no larger than the overlap (or NaN) leaves no core: one tile.
+        let no_core = self.size_m.partial_cmp(&self.overlap_m) != Some(std::cmp::Ordering::Greater);
+        if points.is_empty() || no_core || fits {
             if points.is_empty() {
                 return Vec::new();
             }
@@ -178,6 +180,7 @@ fn owns(tile: &Tile, tiling: &Tiling, origin: DVec3, b: &Block, d: f64) -> bool 
 }
 
 /// One tile detected: the blocks it owns and its detection (for the labels).
+#[allow(clippy::too_many_arguments)]
 pub fn detect_tile(scene: &Scene, tile: &Tile, t: usize, tiling: &Tiling, catalog: &Catalog, catalog_ref: &str, options: &DetectOptions, cancel: &AtomicBool) -> Result<(TileResult, Detection)> {
     let started = Instant::now();
     let whole = tile.at_edge == [true; 4];
