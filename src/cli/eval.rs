@@ -185,6 +185,17 @@ fn print_table(r: &Report, had_labels: bool) {
         }
         None => println!("  not measured: no labelled cloud (--labels)"),
     }
+    println!("bare ground");
+    match &r.bare_ground {
+        Some(g) => {
+            let rate = g.per_100_m2.map_or("–".into(), |v| format!("{v:.2} per 100 m²"));
+            println!("  false blocks {} on {:.1} m² of exposed bed: {rate}", g.false_on_ground, g.exposed_bed_m2);
+            if !g.ids.is_empty() {
+                println!("  ids          {}", ids(&g.ids));
+            }
+        }
+        None => println!("  not measured: needs truth labels (--truth-labels)"),
+    }
 }
 
 fn ids(v: &[u32]) -> String {

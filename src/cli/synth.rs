@@ -51,6 +51,10 @@ pub struct SynthArgs {
     /// Sensor profile TOML (keys left out keep the defaults; see --print-profile).
     #[arg(long)]
     pub profile: Option<PathBuf>,
+    /// Variety file (TOML): ranges of bed, block shape and sensor values that each scene
+    /// draws from with its seed (see `synth::variety`).
+    #[arg(long)]
+    pub variety: Option<PathBuf>,
     /// Number of scenes.
     #[arg(long, default_value_t = 1)]
     pub scenes: usize,
@@ -150,6 +154,10 @@ pub fn config_from(args: &SynthArgs) -> Result<SynthConfig> {
         sensors: args.sensor,
         profile,
         origin: origin.to_array(),
+        variety: match &args.variety {
+            Some(p) => crate::synth::Variety::read(p)?,
+            None => crate::synth::Variety::default(),
+        },
         ..SynthConfig::default()
     })
 }

@@ -10,10 +10,12 @@
 //! [`evaluate`] runs those that its inputs allow and gathers them in a [`Report`].
 
 pub mod fit;
+pub mod ground;
 pub mod pose;
 pub mod segmentation;
 
 pub use fit::{BlockFit, DEFAULT_FIT_TOLERANCE_M, FitReport, evaluate_fit};
+pub use ground::{BareGroundReport, evaluate_bare_ground};
 pub use pose::{Detection, ErrorStats, Matching, PairErrors, PoseReport, evaluate_pose};
 pub use segmentation::{InstanceMatch, MIN_TRUTH_POINTS, SegmentationReport, evaluate_segmentation};
 
@@ -152,6 +154,8 @@ pub struct Report {
     pub pose: PoseReport,
     /// Fitting error and matching rate; present when labelled points were given.
     pub fit: Option<FitReport>,
+    /// False detections on bare ground; present when labelled points with truth labels were given.
+    pub bare_ground: Option<BareGroundReport>,
 }
 
 /// Evaluates `plan` against `truth`, types from `catalog`.
@@ -184,7 +188,14 @@ pub fn evaluate(
         }
         _ => None,
     };
-    Ok(Report { format: REPORT_FORMAT.to_string(), segmentation, pose, fit })
+    let bare_ground = match labels {
+        Some(LabelledPoints { points, truth: Some(truth), origin, .. }) if !points.is_empty() && points.len() == truth.len() => {
+            let correct = pose.pairs.iter().filter(|p| p.correct).map(|p| p.predicted_id).collect();
+            Some(evaluate_bare_ground(plan, &correct, *origin, points, truth))
+        }
+        _ => None,
+    };
+    Ok(Report { format: REPORT_FORMAT.to_string(), segmentation, pose, fit, bare_ground })
 }
 
 /// The catalog type of every block of `plan`, in order; errors name the first unknown one.

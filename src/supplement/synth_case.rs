@@ -135,6 +135,7 @@ pub fn measured_without(
         points,
         stack: scene.stack.clone(),
         times: scene.times,
+        variety: scene.variety.clone(),
     })
 }
 

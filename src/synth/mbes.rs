@@ -46,8 +46,13 @@ pub fn simulate(
     let beam_half = 0.5 * (profile.beam_width_deg as f32).to_radians();
     let transducer_z = water_level - profile.draft_m as f32;
     let margin = 2.0;
+    let mut misalign = super::sensor::rng_for(seed, 0x7EAC, 0);
+    let sd = profile.track_offset_m as f32;
+    let offsets: Vec<Vec3> =
+        track_y.iter().map(|_| Vec3::new(gaussian(&mut misalign), gaussian(&mut misalign), gaussian(&mut misalign)) * sd).collect();
     let cast_one = |rng: &mut rand_chacha::ChaCha8Rng| -> Option<SimPoint> {
-        let ty = track_y[rng.random_range(0..track_y.len())];
+        let track = rng.random_range(0..track_y.len());
+        let ty = track_y[track];
         let x = rng.random_range(area.min[0] - margin..area.max[0] + margin);
         let ship = Vec3::new(x, ty, transducer_z);
         // Beams fan out across the track, in the y–z plane.
@@ -77,7 +82,7 @@ pub fn simulate(
             p += dir * rng.random_range(-r..r);
         }
         let sigma = profile.sigma_at_depth(depth) as f32;
-        p += Vec3::new(gaussian(rng), gaussian(rng), gaussian(rng)) * sigma;
+        p += Vec3::new(gaussian(rng), gaussian(rng), gaussian(rng)) * sigma + offsets[track];
         if p.z >= water_level {
             return None;
         }

@@ -8,6 +8,7 @@
 //! (ray casting, noise, thinning to density, per [`profile`]) → [`write`] (PLY + truth
 //! plan + manifest).
 
+pub mod casting;
 pub mod check;
 pub mod collider;
 pub mod mbes;
@@ -17,6 +18,7 @@ pub mod section;
 pub mod sensor;
 pub mod stack;
 pub mod uav;
+pub mod variety;
 pub mod write;
 
 use crate::catalog::{BlockType, Catalog};
@@ -29,6 +31,7 @@ pub use section::Section;
 use sensor::{Area, SimPoint};
 pub use stack::{PlacedBlock, Placement, StackParams, StackReport};
 use std::time::Instant;
+pub use variety::{Variety, VarietyDraw};
 
 /// Which sensors measure a scene.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
@@ -90,6 +93,9 @@ pub struct SynthConfig {
     pub profile: SensorProfile,
     /// Survey origin added to every written coordinate.
     pub origin: [f64; 3],
+    /// Ranges of ground, shape and sensor variation each scene draws from.
+    #[serde(default)]
+    pub variety: Variety,
 }
 
 impl Default for SynthConfig {
@@ -107,6 +113,7 @@ impl Default for SynthConfig {
             sensors: Sensors::Both,
             profile: SensorProfile::default(),
             origin: [0.0; 3],
+            variety: Variety::default(),
         }
     }
 }
@@ -159,6 +166,8 @@ pub struct SynthScene {
     pub stack: StackReport,
     /// Time per stage.
     pub times: StageTimes,
+    /// What this scene drew from the configuration's variety (`None` when nothing varies).
+    pub variety: Option<VarietyDraw>,
 }
 
 impl SynthScene {
@@ -213,8 +222,9 @@ fn resolve_types<'c>(catalog: &'c Catalog, config: &SynthConfig) -> Result<Resol
 }
 
 /// The ground for a scene of this configuration and seed, sized so that `blocks` blocks
-/// make a two-layer armour (or a pile) on it.
-pub fn section_for(config: &SynthConfig, types: &[&BlockType], weights: &[f64], seed: u64) -> Section {
+/// make a two-layer armour (a loose layer over its lower part, or a pile) on it; `draw`
+/// gives its bed, cap and berm.
+pub fn section_for(config: &SynthConfig, types: &[&BlockType], weights: &[f64], seed: u64, draw: Option<&VarietyDraw>) -> Section {
     use rand::{Rng, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x5EC7_1011);
     let (a, b) = config.slope_run;
@@ -232,16 +242,52 @@ pub fn section_for(config: &SynthConfig, types: &[&BlockType], weights: &[f64], 
         roughness_m: config.roughness_m,
         flat: config.layout == Layout::Pile,
         seed,
+        stone_size_m: 0.0,
+        crest_cap_m: 0.0,
+        berm_width_m: 0.0,
+        berm_z: 0.5 * (config.toe_z + config.crest_z),
     };
+    if let Some(d) = draw {
+        if d.bed == variety::BedKind::Rubble {
+            s.stone_size_m = d.stone_size_h * h;
+        }
+        s.crest_cap_m = d.crest_cap_m;
+        s.berm_width_m = d.berm_width_h * h;
+    }
     if s.flat {
         s.toe_z = config.pile_ground_z;
         s.crest_z = config.pile_ground_z;
         // A heap spreads over roughly twice the area of a two-layer carpet.
         s.length_m = (2.0 * slope_area).sqrt().max(3.0 * h);
+    } else if config.placement == Placement::Loose {
+        // One sparse layer over the toe and the lower slope; the rest stays bare.
+        let covered = s.toe_width_m + stack::LOOSE_SLOPE_SHARE * s.slope_width_m();
+        let area = config.blocks as f64 * dn * dn / stack::LOOSE_PACKING;
+        s.length_m = (area / covered).max(1.8 * h);
     } else {
         s.length_m = (slope_area / s.surface_width_m()).max(1.8 * h);
     }
     s
+}
+
+/// The configured types as cast in this scene: varied moulds and worn edges (the catalog's
+/// own types where the draw leaves shapes nominal).
+fn cast_types(types: &[&BlockType], draw: Option<&VarietyDraw>) -> Vec<BlockType> {
+    types
+        .iter()
+        .enumerate()
+        .map(|(i, t)| match draw {
+            Some(d) if !d.shapes_nominal() => {
+                let factors = d.proportions.get(i).map(Vec::as_slice).unwrap_or(&[]);
+                let wear = d.wear_h.get(i).copied().unwrap_or(0.0) * t.height;
+                let mesh = casting::mould(t, factors, wear);
+                let mut cast = BlockType::from_mesh(&t.name, &t.family, t.mass_t, mesh, Some(t.symmetry.clone()));
+                cast.packing = t.packing;
+                cast
+            }
+            _ => (*t).clone(),
+        })
+        .collect()
 }
 
 /// Makes one scene: stacking and measurement (writing is [`write::write_scene`]).
@@ -254,9 +300,17 @@ pub fn make_scene(catalog: &Catalog, config: &SynthConfig, seed: u64) -> Result<
     if !(a.is_finite() && b.is_finite() && a > 0.0 && b >= a) {
         return Err(SynthError::Config(format!("slope run {a}..{b} must be positive and increasing")));
     }
-    let (types, codes, weights) = resolve_types(catalog, config)?;
+    let (catalog_types, codes, weights) = resolve_types(catalog, config)?;
     let t0 = Instant::now();
-    let section = section_for(config, &types, &weights, seed);
+    let mut profile = config.profile.clone();
+    let draw = if config.variety.is_none() {
+        None
+    } else {
+        Some(config.variety.draw(seed, catalog_types.len(), &mut profile).map_err(SynthError::Config)?)
+    };
+    let cast = cast_types(&catalog_types, draw.as_ref());
+    let types: Vec<&BlockType> = cast.iter().collect();
+    let section = section_for(config, &types, &weights, seed, draw.as_ref());
     let ground = section.mesh(0.25, 1.0);
     let params = StackParams {
         placement: config.placement,
@@ -270,20 +324,36 @@ pub fn make_scene(catalog: &Catalog, config: &SynthConfig, seed: u64) -> Result<
     let stack_s = t0.elapsed().as_secs_f64();
 
     let t1 = Instant::now();
-    let posed: Vec<(i32, &crate::catalog::TriMesh, PlacedBlock)> =
-        blocks.iter().enumerate().map(|(i, b)| (i as i32 + 1, &types[b.type_index].mesh, *b)).collect();
+    let defects = draw.as_ref().map(|d| (d.defects, d.defect_depth_h)).filter(|(n, _)| n[1] > 0);
+    let dented: Vec<crate::catalog::TriMesh> = match defects {
+        Some((count, depth_h)) => blocks
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let t = types[b.type_index];
+                let depth = [depth_h[0] * t.height, depth_h[1] * t.height];
+                casting::with_defects(&t.mesh, count, depth, seed ^ (i as u64).wrapping_mul(0x9E37_79B9))
+            })
+            .collect(),
+        None => Vec::new(),
+    };
+    let posed: Vec<(i32, &crate::catalog::TriMesh, PlacedBlock)> = blocks
+        .iter()
+        .enumerate()
+        .map(|(i, b)| (i as i32 + 1, dented.get(i).unwrap_or(&types[b.type_index].mesh), *b))
+        .collect();
     let mesh = SceneMesh::new(&ground.mesh, &posed).map_err(SynthError::Mesh)?;
     let area = Area { min: [0.0, 0.0], max: [section.length_m as f32, section.width_m() as f32] };
-    let water = config.profile.water_level_m as f32;
+    let water = profile.water_level_m as f32;
     let mut points = Vec::new();
     if config.sensors.uav() {
         let aim = |x: f32, y: f32| ground.height(x as f64, y as f64) as f32;
-        points.extend(uav::simulate(&mesh, &area, &config.profile.uav, water, &aim, seed ^ 0x0A0A));
+        points.extend(uav::simulate(&mesh, &area, &profile.uav, water, &aim, seed ^ 0x0A0A));
     }
     if config.sensors.mbes() {
         let depth = |y: f32| water - section.profile_z(y as f64) as f32;
-        let tracks = mbes::tracks(&config.profile.mbes, &area, &depth);
-        points.extend(mbes::simulate(&mesh, &area, &config.profile.mbes, water, &tracks, seed ^ 0x0B0B));
+        let tracks = mbes::tracks(&profile.mbes, &area, &depth);
+        points.extend(mbes::simulate(&mesh, &area, &profile.mbes, water, &tracks, seed ^ 0x0B0B));
     }
     let measure_s = t1.elapsed().as_secs_f64();
     let type_codes = blocks.iter().map(|b| codes[b.type_index]).collect();
@@ -295,6 +365,7 @@ pub fn make_scene(catalog: &Catalog, config: &SynthConfig, seed: u64) -> Result<
         points,
         stack: report,
         times: StageTimes { stack_s, measure_s, write_s: 0.0 },
+        variety: draw,
     })
 }
 

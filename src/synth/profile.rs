@@ -34,6 +34,12 @@ pub struct UavProfile {
     pub min_views: u32,
     /// Rays cast per target point before thinning to the density.
     pub oversample: f64,
+    /// Share of the area where stereo matching fails: round holes without points.
+    pub hole_fraction: f64,
+    /// Mean radius of a hole (m; each is 0.5–1.5 × this).
+    pub hole_radius_m: f64,
+    /// Share of points floating off the surface along its normal, by up to `outlier_range_m`.
+    pub floating_fraction: f64,
 }
 
 impl Default for UavProfile {
@@ -50,6 +56,9 @@ impl Default for UavProfile {
             min_view_elevation_deg: 10.0,
             min_views: 2,
             oversample: 2.0,
+            hole_fraction: 0.0,
+            hole_radius_m: 0.5,
+            floating_fraction: 0.0,
         }
     }
 }
@@ -88,6 +97,9 @@ pub struct MbesProfile {
     pub tracks: u32,
     /// Soundings cast per target point before thinning to the density.
     pub oversample: f64,
+    /// Misalignment of the swaths: each track's soundings are shifted by one offset
+    /// drawn per track, this standard deviation per axis (m).
+    pub track_offset_m: f64,
 }
 
 impl Default for MbesProfile {
@@ -107,6 +119,7 @@ impl Default for MbesProfile {
             track_spacing_m: 4.0,
             tracks: 3,
             oversample: 2.0,
+            track_offset_m: 0.0,
         }
     }
 }
@@ -198,13 +211,21 @@ impl SensorProfile {
             ("mbes.outlier_range_m", m.outlier_range_m),
             ("mbes.draft_m", m.draft_m),
             ("mbes.min_track_depth_m", m.min_track_depth_m),
+            ("uav.hole_radius_m", u.hole_radius_m),
+            ("mbes.track_offset_m", m.track_offset_m),
         ];
         for (key, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("{key} must be ≥ 0, not {v}"));
             }
         }
-        for (key, v) in [("uav.outlier_fraction", u.outlier_fraction), ("mbes.outlier_fraction", m.outlier_fraction)] {
+        let shares = [
+            ("uav.outlier_fraction", u.outlier_fraction),
+            ("mbes.outlier_fraction", m.outlier_fraction),
+            ("uav.hole_fraction", u.hole_fraction),
+            ("uav.floating_fraction", u.floating_fraction),
+        ];
+        for (key, v) in shares {
             if !(0.0..0.5).contains(&v) {
                 return Err(format!("{key} must be in [0, 0.5), not {v}"));
             }
@@ -279,6 +300,9 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("uav", "min_view_elevation_deg", "smallest angle between a view ray and the surface (°)"),
     ("uav", "min_views", "stations that must see a point"),
     ("uav", "oversample", "rays cast per kept point before thinning"),
+    ("uav", "hole_fraction", "share of the area where stereo fails (no points)"),
+    ("uav", "hole_radius_m", "mean radius of a stereo hole (m)"),
+    ("uav", "floating_fraction", "share of points floating off the surface along its normal"),
     ("mbes", "density_per_m2", "target mean density (points/m²)"),
     ("mbes", "noise_sigma_m", "σ of the noise at the surface (m)"),
     ("mbes", "noise_per_depth", "growth of σ per metre of depth (m/m)"),
@@ -293,6 +317,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("mbes", "track_spacing_m", "spacing of the ship tracks (m)"),
     ("mbes", "tracks", "number of ship tracks"),
     ("mbes", "oversample", "soundings cast per kept point before thinning"),
+    ("mbes", "track_offset_m", "σ per axis of each swath's misalignment (m)"),
 ];
 
 #[cfg(test)]

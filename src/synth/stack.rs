@@ -17,7 +17,16 @@ pub enum Placement {
     Random,
     /// Set down on a regular grid, two layers, random orientation at each node.
     Crane,
+    /// A loose single layer: dropped over the toe and the lower slope only, sparser than
+    /// one complete layer, leaving bed showing between blocks and the upper slope bare.
+    Loose,
 }
+
+/// Share of the slope's plan width, above the toe berm, that a loose layer covers.
+pub const LOOSE_SLOPE_SHARE: f64 = 0.55;
+
+/// Blocks × Dn² per m² of the area a loose layer covers (one complete layer holds about 0.52).
+pub const LOOSE_PACKING: f64 = 0.3;
 
 /// Settling and drop parameters.
 #[derive(Clone, Debug, PartialEq)]
@@ -205,8 +214,12 @@ pub fn stack(
         }
         weights.len() - 1
     };
+    let y_max = match params.placement {
+        Placement::Loose => (section.toe_width_m + LOOSE_SLOPE_SHARE * section.slope_width_m()) as f32,
+        _ => section.width_m() as f32,
+    };
     match params.placement {
-        Placement::Random => {
+        Placement::Random | Placement::Loose => {
             let batch = (params.blocks / 6).clamp(4, 12);
             let mut attempts = 0;
             while world.bodies.len() < params.blocks && attempts < 4 * params.blocks / batch + 8 {
@@ -218,7 +231,7 @@ pub fn stack(
                 for _ in 0..n {
                     let t = pick_type(&mut rng);
                     let h = types[t].height as f32;
-                    let p = drop_point(&mut rng, section, ground, &existing, &spawned, h);
+                    let p = drop_point(&mut rng, section, ground, &existing, &spawned, h, y_max);
                     spawned.push((p, h));
                     world.add(shapes[t].clone(), t, random_rotation(&mut rng), p);
                 }
@@ -327,8 +340,9 @@ fn drop_point(
     existing: &[(Vec3, f32)],
     spawned: &[(Vec3, f32)],
     h: f32,
+    y_max: f32,
 ) -> Vec3 {
-    let (l, w) = (section.length_m as f32, section.width_m() as f32);
+    let (l, w) = (section.length_m as f32, (section.width_m() as f32).min(y_max));
     let m = 0.35 * h;
     let mut best = (f32::INFINITY, Vec3::ZERO);
     // A pile: dropped around its centre, one try; a layer: the thinnest of 12 tries.

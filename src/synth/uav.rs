@@ -43,6 +43,7 @@ pub fn simulate(
     seed: u64,
 ) -> Vec<SimPoint> {
     let stations = stations(profile, area, water_level);
+    let holes = stereo_holes(profile, area, seed);
     let min_cos = (profile.min_view_elevation_deg as f32).to_radians().sin();
     let target = profile.density_per_m2;
     let wanted = profile.oversample * target;
@@ -55,6 +56,9 @@ pub fn simulate(
         let dir = (aim - station).normalize();
         let hit = mesh.cast(station, dir, 10.0 * profile.altitude_m as f32)?;
         if hit.point.z <= water_level || !area.contains(hit.point) {
+            return None;
+        }
+        if holes.iter().any(|&(c, r)| (hit.point.x - c[0]).powi(2) + (hit.point.y - c[1]).powi(2) < r * r) {
             return None;
         }
         if hit.normal.dot(-dir) < min_cos {
@@ -86,8 +90,28 @@ pub fn simulate(
             let r = profile.outlier_range_m as f32;
             p += dir * rng.random_range(-r..r);
         }
+        if profile.floating_fraction > 0.0 && rng.random::<f64>() < profile.floating_fraction {
+            p += hit.normal * rng.random_range(0.0..profile.outlier_range_m.max(1e-3) as f32);
+        }
         Some(SimPoint { point: p, instance: hit.instance, sensor: Sensor::Uav, to_sensor: Vec3::ZERO })
     };
     let points = cast_until_dense(area, wanted, seed, 1, &cast_one);
     thin_to_density(points, target, seed ^ 0x7A11)
+}
+
+/// Round holes in plan where stereo matching fails, covering about `hole_fraction` of the area.
+fn stereo_holes(profile: &UavProfile, area: &Area, seed: u64) -> Vec<([f32; 2], f32)> {
+    if profile.hole_fraction <= 0.0 {
+        return Vec::new();
+    }
+    let mut rng = super::sensor::rng_for(seed, 0x401E, 0);
+    let r = profile.hole_radius_m.max(0.05) as f32;
+    let mean_area = std::f32::consts::PI * r * r * 1.083; // E[(0.5..1.5)²] = 1.083
+    let n = (profile.hole_fraction as f32 * area.area() / mean_area).round() as usize;
+    (0..n)
+        .map(|_| {
+            let c = [rng.random_range(area.min[0]..area.max[0]), rng.random_range(area.min[1]..area.max[1])];
+            (c, r * rng.random_range(0.5..1.5))
+        })
+        .collect()
 }

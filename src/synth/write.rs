@@ -40,6 +40,9 @@ pub struct SceneEntry {
     pub mbes_points: usize,
     /// Slope run of this scene's section.
     pub slope_run: f64,
+    /// What the scene drew from the set's variety, if it has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub variety: Option<super::VarietyDraw>,
 }
 
 /// The manifest of a generated set.
@@ -162,6 +165,7 @@ pub fn write_scene(
         uav_points,
         mbes_points,
         slope_run: scene.section.slope_run,
+        variety: scene.variety.clone(),
     })
 }
 
