@@ -10,7 +10,7 @@
 //! already seen from the same reference point casts no votes, since it would repeat the
 //! same ones.
 
-use super::model::{PHI_SCALE, PoseModel};
+use super::model::{PHI_SCALE, PairEntry, PoseModel};
 
 /// log2 of [`PHI_SCALE`].
 const PHI_SHIFT: u32 = 10;
@@ -38,6 +38,25 @@ pub struct VoteStats {
     pub duplicates: u64,
     /// Votes cast.
     pub votes: u64,
+}
+
+/// One vote per model pair of `entries` into `acc` (model reference × planar-angle bin,
+/// `nb` bins), turned by the scene pair's quantised planar angle `phi_s_q`. Kept apart
+/// from [`vote`] so that its few values stay in registers: this loop is most of the
+/// fitting time.
+#[inline(never)]
+fn cast(acc: &mut [u16], entries: &[PairEntry], phi_s_q: u32, nb: usize) {
+    let nb32 = nb as u32;
+    for e in entries {
+        // φ_m + nb steps − φ_s lies in (0, 2·nb) steps: one subtraction wraps it.
+        let mut b = (u32::from(e.phi_q).wrapping_sub(phi_s_q)) >> PHI_SHIFT;
+        if b >= nb32 {
+            b -= nb32;
+        }
+        if let Some(cell) = acc.get_mut(e.reference as usize * nb + b as usize) {
+            *cell = cell.saturating_add(1);
+        }
+    }
 }
 
 /// One hypothesis per reference point (in `references` order; reference points without
@@ -89,16 +108,7 @@ pub fn vote(
             for &key in &keys {
                 let entries = model.pairs(key);
                 stats.votes += entries.len() as u64;
-                for e in entries {
-                    // φ_m + nb steps − φ_s lies in (0, 2·nb) steps: one subtraction wraps it.
-                    let mut b = ((u32::from(e.phi_q) - phi_s_q) >> PHI_SHIFT) as usize;
-                    if b >= nb {
-                        b -= nb;
-                    }
-                    if let Some(cell) = acc.get_mut(e.reference as usize * nb + b) {
-                        *cell = cell.saturating_add(1);
-                    }
-                }
+                cast(&mut acc, entries, phi_s_q, nb);
             }
         }
         for &k in &touched {

@@ -164,39 +164,155 @@ pub fn sample_tile(
     TileSample { source, local, inputs, centre, knn, knn_per_point: k }
 }
 
-/// The `k` nearest neighbours of every point (brute force; tiles are small), the point
-/// itself excluded; fewer points than `k + 1` repeat the nearest.
+/// The `k` nearest neighbours of every point, the point itself excluded, nearest first
+/// (ties by the lower index); fewer points than `k + 1` repeat the nearest. Exactly the
+/// neighbours of a brute-force search, found through a uniform grid: each point visits
+/// shells of cells around its own until no unvisited cell can hold a nearer point.
 pub fn knn(points: &[Vec3], k: usize) -> Vec<u32> {
     let n = points.len();
     let mut out = Vec::with_capacity(n * k);
+    if n == 0 || k == 0 {
+        return out;
+    }
+    let grid = KnnGrid::new(points, k);
     let mut best: Vec<(f32, u32)> = Vec::with_capacity(k + 1);
-    for i in 0..n {
-        best.clear();
-        let p = points[i];
-        for (j, q) in points.iter().enumerate() {
-            if j == i {
-                continue;
-            }
-            let d = p.distance_squared(*q);
-            if best.len() < k {
-                best.push((d, j as u32));
-                if best.len() == k {
-                    best.sort_by(|a, b| a.0.total_cmp(&b.0));
-                }
-            } else if d < best[k - 1].0 {
-                let pos = best.partition_point(|x| x.0 <= d);
-                best.insert(pos, (d, j as u32));
-                best.pop();
-            }
-        }
-        if best.len() < k {
-            best.sort_by(|a, b| a.0.total_cmp(&b.0));
-        }
+    for (i, &p) in points.iter().enumerate() {
+        grid.nearest(points, i, p, k, &mut best);
         for m in 0..k {
             out.push(best.get(m).or(best.first()).map(|x| x.1).unwrap_or(i as u32));
         }
     }
     out
+}
+
+/// The points of a tile sorted into cubic cells, for [`knn`].
+struct KnnGrid {
+    /// Lower corner of the grid (tile-local units).
+    lo: Vec3,
+    /// Side of a cell (tile-local units).
+    side: f32,
+    /// Cells along x, y, z.
+    dims: [usize; 3],
+    /// Start of each cell's run in `items` (one more entry than cells).
+    starts: Vec<u32>,
+    /// Point indices, cell by cell, ascending within a cell.
+    items: Vec<u32>,
+}
+
+impl KnnGrid {
+    fn new(points: &[Vec3], k: usize) -> KnnGrid {
+        let lo = points.iter().fold(Vec3::splat(f32::INFINITY), |a, &p| a.min(p));
+        let hi = points.iter().fold(Vec3::splat(f32::NEG_INFINITY), |a, &p| a.max(p));
+        let extent = (hi - lo).max(Vec3::splat(1e-6));
+        // Points lie on surfaces: about k of them within three cells of one another on a
+        // surface spanning the two largest extents.
+        let mut e = extent.to_array();
+        e.sort_by(|a, b| a.total_cmp(b));
+        let area = e[1] * e[2];
+        let mut side = ((k as f32 * area / points.len() as f32).sqrt() / 3.0).max(e[2] / 256.0).max(1e-6);
+        let dims_of = |side: f32| extent.to_array().map(|x| ((x / side).floor() as usize + 1).min(256));
+        // At most four cells a point.
+        while dims_of(side).iter().product::<usize>() > 4 * points.len() + 8 {
+            side *= 1.25;
+        }
+        let dims = dims_of(side);
+        let cells = dims[0] * dims[1] * dims[2];
+        let grid = KnnGrid { lo, side, dims, starts: Vec::new(), items: Vec::new() };
+        let cell_of: Vec<usize> = points.iter().map(|&p| grid.index(grid.cell(p))).collect();
+        let mut starts = vec![0u32; cells + 1];
+        for &c in &cell_of {
+            starts[c + 1] += 1;
+        }
+        for c in 0..cells {
+            starts[c + 1] += starts[c];
+        }
+        let mut fill = starts.clone();
+        let mut items = vec![0u32; points.len()];
+        for (i, &c) in cell_of.iter().enumerate() {
+            items[fill[c] as usize] = i as u32;
+            fill[c] += 1;
+        }
+        KnnGrid { starts, items, ..grid }
+    }
+
+    fn cell(&self, p: Vec3) -> [usize; 3] {
+        let u = (p - self.lo) / self.side;
+        let a = u.to_array();
+        [0, 1, 2].map(|d| (a[d].max(0.0) as usize).min(self.dims[d] - 1))
+    }
+
+    fn index(&self, c: [usize; 3]) -> usize {
+        (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
+    }
+
+    /// The `k` nearest of point `i` (at `p`) into `best`, by (squared distance, index).
+    fn nearest(&self, points: &[Vec3], i: usize, p: Vec3, k: usize, best: &mut Vec<(f32, u32)>) {
+        best.clear();
+        let c = self.cell(p);
+        let c = c.map(|x| x as i64);
+        let dims = self.dims.map(|x| x as i64);
+        let pa = p.to_array();
+        let lo = self.lo.to_array();
+        // A margin of a thousandth of a cell covers the rounding of cell boundaries.
+        let margin = 1e-3 * f64::from(self.side);
+        for r in 0i64.. {
+            for z in (c[2] - r).max(0)..=(c[2] + r).min(dims[2] - 1) {
+                for y in (c[1] - r).max(0)..=(c[1] + r).min(dims[1] - 1) {
+                    let on_shell_zy = (z - c[2]).abs() == r || (y - c[1]).abs() == r;
+                    let mut visit = |x: i64| {
+                        if x < 0 || x >= dims[0] {
+                            return;
+                        }
+                        let cell = self.index([x as usize, y as usize, z as usize]);
+                        let (a, b) = (self.starts[cell] as usize, self.starts[cell + 1] as usize);
+                        for &j in &self.items[a..b] {
+                            if j as usize == i {
+                                continue;
+                            }
+                            let d = p.distance_squared(points[j as usize]);
+                            let before = |x: &(f32, u32)| x.0 < d || (x.0 == d && x.1 < j);
+                            if best.len() < k {
+                                let pos = best.partition_point(before);
+                                best.insert(pos, (d, j));
+                            } else if best.last().is_some_and(|l| d < l.0 || (d == l.0 && j < l.1)) {
+                                let pos = best.partition_point(before);
+                                best.insert(pos, (d, j));
+                                best.pop();
+                            }
+                        }
+                    };
+                    if on_shell_zy {
+                        for x in (c[0] - r).max(0)..=(c[0] + r).min(dims[0] - 1) {
+                            visit(x);
+                        }
+                    } else {
+                        visit(c[0] - r);
+                        visit(c[0] + r);
+                    }
+                }
+            }
+            // The nearest any unvisited cell can be: the distance to the visited box's
+            // sides that are not at the grid's edge.
+            let mut bound = f64::INFINITY;
+            for d in 0..3 {
+                if c[d] - r > 0 {
+                    let side = f64::from(lo[d]) + (c[d] - r) as f64 * f64::from(self.side);
+                    bound = bound.min(f64::from(pa[d]) - side);
+                }
+                if c[d] + r < dims[d] - 1 {
+                    let side = f64::from(lo[d]) + (c[d] + r + 1) as f64 * f64::from(self.side);
+                    bound = bound.min(side - f64::from(pa[d]));
+                }
+            }
+            if bound == f64::INFINITY {
+                return;
+            }
+            let reach = (bound - margin).max(0.0);
+            if best.len() == k && best.last().is_some_and(|l| f64::from(l.0) < reach * reach) {
+                return;
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -216,6 +332,59 @@ mod tests {
         }
         assert!(seen.iter().all(|&c| c >= 1));
         assert!(seen.iter().any(|&c| c >= 2), "overlap");
+    }
+
+    /// The brute-force search [`knn`] must equal.
+    fn knn_brute(points: &[Vec3], k: usize) -> Vec<u32> {
+        let n = points.len();
+        let mut out = Vec::with_capacity(n * k);
+        let mut best: Vec<(f32, u32)> = Vec::with_capacity(k + 1);
+        for i in 0..n {
+            best.clear();
+            let p = points[i];
+            for (j, q) in points.iter().enumerate() {
+                if j == i {
+                    continue;
+                }
+                let d = p.distance_squared(*q);
+                if best.len() < k {
+                    best.push((d, j as u32));
+                    if best.len() == k {
+                        best.sort_by(|a, b| a.0.total_cmp(&b.0));
+                    }
+                } else if d < best[k - 1].0 {
+                    let pos = best.partition_point(|x| x.0 <= d);
+                    best.insert(pos, (d, j as u32));
+                    best.pop();
+                }
+            }
+            if best.len() < k {
+                best.sort_by(|a, b| a.0.total_cmp(&b.0));
+            }
+            for m in 0..k {
+                out.push(best.get(m).or(best.first()).map(|x| x.1).unwrap_or(i as u32));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn knn_equals_brute_force() {
+        use rand::Rng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for (n, k) in [(1, 4), (3, 4), (50, 8), (700, 64), (2048, 64)] {
+            // A wavy surface with repeated points (ties) and a few outliers.
+            let mut pts: Vec<Vec3> = (0..n).map(|_| { let (x, y): (f32, f32) = (rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0)); Vec3::new(x, y, 0.3 * (2.0 * x).sin()) }).collect();
+            for i in (0..n).step_by(7).skip(1) {
+                pts[i] = pts[i - 1];
+            }
+            if n > 10 {
+                pts[5] = Vec3::new(40.0, -20.0, 9.0);
+            }
+            assert_eq!(knn(&pts, k), knn_brute(&pts, k), "n {n} k {k}");
+        }
+        let line: Vec<Vec3> = (0..300).map(|i| Vec3::new(0.0, 0.0, (i / 3) as f32 * 0.01)).collect();
+        assert_eq!(knn(&line, 16), knn_brute(&line, 16));
     }
 
     #[test]
