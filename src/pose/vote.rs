@@ -115,16 +115,13 @@ pub fn vote(
             seen[k as usize] = 0;
         }
         touched.clear();
-        // The first maximum: deterministic.
-        let mut best = (0usize, 0u16);
-        for (i, &v) in acc.iter().enumerate() {
-            if v > best.1 {
-                best = (i, v);
-            }
-        }
-        if best.1 == 0 {
+        // The first maximum: deterministic (the maximum first, which vectorises, then
+        // where it first occurs).
+        let top = acc.iter().copied().max().unwrap_or(0);
+        if top == 0 {
             continue;
         }
+        let best = (acc.iter().position(|&v| v == top).unwrap_or(0), top);
         let (mi, bin) = (best.0 / nb, (best.0 % nb) as u32);
         let (Some(&pm), Some(&nm)) = (model.points.get(mi), model.normals.get(mi)) else { continue };
         let theta = q.alpha_of_bin(bin);

@@ -34,8 +34,41 @@ impl EdgeConv {
         let out = a.dims()[1];
         let b = self.neighbour.forward(x).select(0, neighbours).reshape([m, k, out]);
         let y = relu(b + a.unsqueeze_dim::<3>(1));
-        y.max_dim(1).reshape([m, out])
+        max_over_dim1(y)
     }
+}
+
+/// The maximum of `[a, b, c]` over its middle dimension, `[a, c]`. Outside training
+/// (no autodiff) it walks the rows in memory order instead of the backend's strided walk
+/// per output element, with the backend's comparison in the same order (a NaN, once
+/// met, stays): the same values, bit for bit, several times
+/// faster for the global pooling over a tile's points.
+fn max_over_dim1(y: Tensor<3>) -> Tensor<2> {
+    use rayon::prelude::*;
+    let [a, b, c] = y.dims();
+    if y.is_autodiff() || b == 0 || c == 0 {
+        return y.max_dim(1).reshape([a, c]);
+    }
+    let device = y.device();
+    let data = y.into_data();
+    let Ok(v) = data.as_slice::<f32>() else {
+        return Tensor::<3>::from_data(data, &device).max_dim(1).reshape([a, c]);
+    };
+    if v.len() != a * b * c {
+        return Tensor::<3>::from_data(data, &device).max_dim(1).reshape([a, c]);
+    }
+    let mut out = vec![0.0f32; a * c];
+    out.par_chunks_mut(c).zip(v.par_chunks(b * c)).for_each(|(best, rows)| {
+        best.copy_from_slice(&rows[..c]);
+        for row in rows.chunks_exact(c).skip(1) {
+            for (o, &x) in best.iter_mut().zip(row) {
+                if !o.is_nan() && (x.is_nan() || x > *o) {
+                    *o = x;
+                }
+            }
+        }
+    });
+    Tensor::<2>::from_data(burn::tensor::TensorData::new(out, [a, c]), &device)
 }
 
 /// The two neighbourhood graphs of a flattened batch: the nearest `k` points (first
@@ -131,7 +164,7 @@ impl SegmentNet {
         let local = Tensor::cat(features, 1);
         let g = relu(self.global.forward(local.clone()));
         let gw = g.dims()[1];
-        let pooled = g.reshape([tiles, n, gw]).max_dim(1).expand([tiles, n, gw]).reshape([m, gw]);
+        let pooled = max_over_dim1(g.reshape([tiles, n, gw])).unsqueeze_dim::<3>(1).expand([tiles, n, gw]).reshape([m, gw]);
         let f = relu(self.fuse.forward(Tensor::cat(vec![local, pooled], 1)));
         let f = relu(self.head.forward(f));
         Outputs {
