@@ -40,22 +40,81 @@ pub struct VoteStats {
     pub votes: u64,
 }
 
-/// One vote per model pair of `entries` into `acc` (model reference × planar-angle bin,
-/// `nb` bins), turned by the scene pair's quantised planar angle `phi_s_q`. Kept apart
-/// from [`vote`] so that its few values stay in registers: this loop is most of the
-/// fitting time.
-#[inline(never)]
-fn cast(acc: &mut [u16], entries: &[PairEntry], phi_s_q: u32, nb: usize) {
-    let nb32 = nb as u32;
-    for e in entries {
-        // φ_m + nb steps − φ_s lies in (0, 2·nb) steps: one subtraction wraps it.
-        let mut b = (u32::from(e.phi_q).wrapping_sub(phi_s_q)) >> PHI_SHIFT;
-        if b >= nb32 {
-            b -= nb32;
+/// Vote counts of one reference point, per (model reference, planar-angle bin): a low
+/// byte per cell, small enough for the first-level cache where the votes land, and a high
+/// byte touched only when a low byte wraps. A count reads as `high · 256 + low`, saturating
+/// at `u16::MAX` as a `u16` counter would.
+struct Accumulator {
+    /// Low bytes of the counts.
+    low: Vec<u8>,
+    /// High bytes of the counts.
+    high: Vec<u8>,
+    /// Whether any high byte is set since the last [`Accumulator::clear`].
+    carried: bool,
+    /// The counts as `u16`, when high bytes are set (scratch for [`Accumulator::peak`]).
+    joined: Vec<u16>,
+}
+
+impl Accumulator {
+    fn new(cells: usize) -> Accumulator {
+        Accumulator { low: vec![0; cells], high: vec![0; cells], carried: false, joined: Vec::new() }
+    }
+
+    fn clear(&mut self) {
+        self.low.fill(0);
+        if self.carried {
+            self.high.fill(0);
+            self.carried = false;
         }
-        if let Some(cell) = acc.get_mut(e.reference as usize * nb + b as usize) {
-            *cell = cell.saturating_add(1);
+    }
+
+    /// One vote per model pair of `entries`, turned by the scene pair's quantised planar
+    /// angle `phi_s_q` (`nb` bins). Kept apart from [`vote`] so that its few values stay
+    /// in registers: this loop is most of the fitting time.
+    #[inline(never)]
+    fn cast(&mut self, entries: &[PairEntry], phi_s_q: u32, nb: usize) {
+        let nb32 = nb as u32;
+        for e in entries {
+            // φ_m + nb steps − φ_s lies in (0, 2·nb) steps: one subtraction wraps it.
+            let mut b = (u32::from(e.phi_q).wrapping_sub(phi_s_q)) >> PHI_SHIFT;
+            if b >= nb32 {
+                b -= nb32;
+            }
+            let i = e.reference as usize * nb + b as usize;
+            let Some(cell) = self.low.get_mut(i) else { continue };
+            let (v, wrapped) = cell.overflowing_add(1);
+            *cell = v;
+            if wrapped {
+                self.carry(i);
+            }
         }
+    }
+
+    #[cold]
+    fn carry(&mut self, i: usize) {
+        self.carried = true;
+        match self.high.get_mut(i) {
+            Some(h) if *h < u8::MAX => *h += 1,
+            // At u16::MAX the count stays there.
+            _ => {
+                if let Some(l) = self.low.get_mut(i) {
+                    *l = u8::MAX;
+                }
+            }
+        }
+    }
+
+    /// The first cell with the most votes and its count (0 when there is no vote).
+    fn peak(&mut self) -> (usize, u16) {
+        if !self.carried {
+            let top = self.low.iter().copied().max().unwrap_or(0);
+            let at = if top == 0 { 0 } else { self.low.iter().position(|&v| v == top).unwrap_or(0) };
+            return (at, u16::from(top));
+        }
+        self.joined.clear();
+        self.joined.extend(self.high.iter().zip(&self.low).map(|(&h, &l)| u16::from(h) << 8 | u16::from(l)));
+        let top = self.joined.iter().copied().max().unwrap_or(0);
+        (self.joined.iter().position(|&v| v == top).unwrap_or(0), top)
     }
 }
 
@@ -70,7 +129,7 @@ pub fn vote(
 ) -> (Vec<Hypothesis>, VoteStats) {
     let q = &model.quantizer;
     let nb = q.alpha_bins as usize;
-    let mut acc = vec![0u16; model.points.len() * nb];
+    let mut acc = Accumulator::new(model.points.len() * nb);
     let mut seen = vec![0u32; q.key_count()];
     let mut touched: Vec<u32> = Vec::new();
     let mut keys = Vec::with_capacity(16);
@@ -80,7 +139,7 @@ pub fn vote(
     for &r in references {
         let (Some(&pr), Some(&nr)) = (points.get(r), normals.get(r)) else { continue };
         let rs = to_x_frame(nr);
-        acc.fill(0);
+        acc.clear();
         let neighbours = tree.query(&pr.to_array()).within::<SquaredEuclidean<f32>>(radius2).unsorted().execute();
         for nbr in &neighbours {
             let j = nbr.item as usize;
@@ -108,20 +167,18 @@ pub fn vote(
             for &key in &keys {
                 let entries = model.pairs(key);
                 stats.votes += entries.len() as u64;
-                cast(&mut acc, entries, phi_s_q, nb);
+                acc.cast(entries, phi_s_q, nb);
             }
         }
         for &k in &touched {
             seen[k as usize] = 0;
         }
         touched.clear();
-        // The first maximum: deterministic (the maximum first, which vectorises, then
-        // where it first occurs).
-        let top = acc.iter().copied().max().unwrap_or(0);
-        if top == 0 {
+        // The first maximum: deterministic.
+        let best = acc.peak();
+        if best.1 == 0 {
             continue;
         }
-        let best = (acc.iter().position(|&v| v == top).unwrap_or(0), top);
         let (mi, bin) = (best.0 / nb, (best.0 % nb) as u32);
         let (Some(&pm), Some(&nm)) = (model.points.get(mi), model.normals.get(mi)) else { continue };
         let theta = q.alpha_of_bin(bin);
@@ -131,4 +188,27 @@ pub fn vote(
         out.push(Hypothesis { rotation, translation, votes: u32::from(best.1) });
     }
     (out, stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counts_carry_into_the_high_byte_and_saturate() {
+        let mut acc = Accumulator::new(4);
+        let e = |reference: u16| PairEntry { reference, phi_q: 2 * PHI_SCALE as u16 };
+        // nb = 2 bins; φ_s = 0: φ_m = 2 steps wraps to bin 0.
+        let entries: Vec<PairEntry> = (0..300).map(|_| e(1)).chain((0..299).map(|_| e(0))).collect();
+        acc.cast(&entries, 0, 2);
+        assert_eq!(acc.peak(), (2, 300));
+        acc.clear();
+        assert_eq!(acc.peak(), (0, 0));
+        let many: Vec<PairEntry> = (0..70_000).map(|_| e(0)).collect();
+        acc.cast(&many, 0, 2);
+        assert_eq!(acc.peak(), (0, u16::MAX));
+        acc.clear();
+        acc.cast(&[e(1), e(0)], 0, 2);
+        assert_eq!(acc.peak(), (0, 1), "the first of equal maxima");
+    }
 }
