@@ -28,6 +28,9 @@
 use glam::Vec3;
 use std::sync::OnceLock;
 
+/// Absolute margin of the plane bound in [`ClosestGrid`]'s candidate scan (m).
+const PLANE_MARGIN_M: f32 = 1e-5;
+
 /// What the grid knows of the surface near a point.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Nearest {
@@ -87,6 +90,10 @@ pub struct ClosestGrid {
     /// The mesh with its BVH (fills the cells; answers beyond the band).
     shape: parry3d::shape::TriMesh,
     triangles: Vec<[Vec3; 3]>,
+    /// Each triangle's plane: unit normal and offset (`n · x = offset` on it); zero for a
+    /// sliver (edges at its first vertex less than 0.6° apart). The distance to the plane is a lower bound of the distance to
+    /// the triangle, which skips most candidates without their closest point.
+    planes: Vec<[f32; 4]>,
     normals: Vec<Vec3>,
     origin: Vec3,
     cell: f32,
@@ -118,7 +125,20 @@ impl ClosestGrid {
             return None;
         }
         let cells = (0..count).map(|_| OnceLock::new()).collect();
-        Some(ClosestGrid { shape, triangles: tris, normals: normals.to_vec(), origin, cell, dims, band, cells })
+        let planes = tris
+            .iter()
+            .map(|&[a, b, c]| {
+                // A sliver's normal is not accurate enough for a bound: no plane for it.
+                let (ab, ac) = (b - a, c - a);
+                let cross = ab.cross(ac);
+                if !(cross.length() >= 1e-2 * ab.length() * ac.length()) {
+                    return [0.0; 4];
+                }
+                let n = cross.normalize_or_zero();
+                [n.x, n.y, n.z, n.dot(a)]
+            })
+            .collect();
+        Some(ClosestGrid { shape, triangles: tris, planes, normals: normals.to_vec(), origin, cell, dims, band, cells })
     }
 
     /// Distance within which answers are exact (m).
@@ -196,6 +216,14 @@ impl ClosestGrid {
         for &(t, dc) in list {
             if dc - r > best_d || (best.is_some() && dc - r >= best_d) {
                 break;
+            }
+            // A triangle whose plane is clearly farther than the best so far cannot be
+            // closer (nor equally close); the margin, 10 µm and 1e-4 of the distance, is
+            // far above f32 rounding at block scale, so the answer is the full scan's.
+            if let Some(&[nx, ny, nz, off]) = self.planes.get(t as usize)
+                && (nx * p.x + ny * p.y + nz * p.z - off).abs() > best_d + PLANE_MARGIN_M + 1e-4 * best_d
+            {
+                continue;
             }
             let [a, b, c] = self.triangles[t as usize];
             let q = closest_on_triangle(p, a, b, c);
@@ -311,6 +339,55 @@ mod tests {
 
     fn brute(p: Vec3, v: &[Vec3], t: &[[u32; 3]]) -> f32 {
         t.iter().map(|t| closest_on_triangle(p, v[t[0] as usize], v[t[1] as usize], v[t[2] as usize]).distance(p)).fold(f32::INFINITY, f32::min)
+    }
+
+    /// A UV sphere of radius 0.5 about (0.5, 0.5, 0.5): curved, with slivers at the poles.
+    fn sphere() -> (Vec<Vec3>, Vec<[u32; 3]>, Vec<Vec3>) {
+        let (rings, segments) = (24u32, 48u32);
+        let mut v = Vec::new();
+        for i in 0..=rings {
+            let theta = std::f32::consts::PI * i as f32 / rings as f32;
+            for j in 0..segments {
+                let phi = std::f32::consts::TAU * j as f32 / segments as f32;
+                v.push(Vec3::splat(0.5) + 0.5 * Vec3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos()));
+            }
+        }
+        let mut t = Vec::new();
+        for i in 0..rings {
+            for j in 0..segments {
+                let (a, b) = (i * segments + j, i * segments + (j + 1) % segments);
+                let (c, d) = (a + segments, b + segments);
+                t.push([a, c, b]);
+                t.push([b, c, d]);
+            }
+        }
+        let n = t.iter().map(|t: &[u32; 3]| (v[t[1] as usize] - v[t[0] as usize]).cross(v[t[2] as usize] - v[t[0] as usize]).normalize_or_zero()).collect();
+        (v, t, n)
+    }
+
+    #[test]
+    fn plane_bound_keeps_the_exact_answers() {
+        // The same closest point (bit for bit) as scanning every candidate of the cell.
+        let (v, t, n) = sphere();
+        let grid = ClosestGrid::new(&v, &t, &n, 0.2, 0.05).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for _ in 0..20_000 {
+            let p = Vec3::new(rng.random_range(-0.1..1.1), rng.random_range(-0.1..1.1), rng.random_range(-0.1..1.1));
+            let Some((Cell::Near { list, .. }, centre)) = grid.cell_at(p) else { continue };
+            let mut best: Option<(Vec3, u32)> = None;
+            let mut best_d2 = f32::INFINITY;
+            for &(tri, _) in list.iter() {
+                let [a, b, c] = grid.triangles[tri as usize];
+                let q = closest_on_triangle(p, a, b, c);
+                let d2 = q.distance_squared(p);
+                if d2 < best_d2 || (best.is_none() && d2 <= best_d2) {
+                    best_d2 = d2;
+                    best = Some((q, tri));
+                }
+            }
+            let fast = grid.closest_candidate(p, centre, list, f32::INFINITY);
+            assert_eq!(fast.map(|f| f.0), best.map(|b| b.0), "{p}");
+        }
     }
 
     #[test]
