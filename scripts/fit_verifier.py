@@ -36,7 +36,7 @@ ap.add_argument('--train', required=True); ap.add_argument('--test', action='app
 ap.add_argument('--l2', type=float, default=1e-2)
 a = ap.parse_args()
 X, y, _ = load(a.train)
-mean, scale = X.mean(0), X.std(0) + 1e-9
+mean, scale = X.mean(0), np.maximum(X.std(0), 0.01)
 w = fit((X - mean) / scale, y, a.l2)
 report('train ' + a.train, X, y, mean, scale, w)
 for t in a.test:

@@ -19,3 +19,6 @@ for fam in out dev; do
   mk two_sizes_uav 5 --types DL5,DL10 --blocks 50 --slope 1.3..2.0 --sensor uav --water-level -3.5
   mk mixed_both 6 --types TP8,DL10 --blocks 60 --slope 1.3..2.0 --sensor both
 done
+# The old world (no variety: smooth beds, drawn shapes, default sensors), a dev family too.
+[ -f "$E/dev/old_both/manifest.json" ] || $B synth --out "$E/dev/old_both" --blocks 100 --slope 1.3..2.0 --scenes "$N" --seed $((S + 5601))
+[ -f "$E/dev/old_mbes/manifest.json" ] || $B synth --out "$E/dev/old_mbes" --blocks 60 --slope 1.3..2.0 --water-level 4.5 --scenes "$N" --seed $((S + 5606))

@@ -150,6 +150,13 @@ fn synth_command_reports_bad_arguments() {
     std::fs::write(&profile, "[uav]\ndensty = 5\n").expect("write");
     let e = run(&["--profile", profile.to_str().expect("utf8")]);
     assert!(e.contains("p.toml") && e.contains("densty"), "{e}");
+    let variety = dir.path().join("v.toml");
+    std::fs::write(&variety, "[sensor]\n\"uav.noise\" = [0.0, 0.01]\n").expect("write");
+    let e = run(&["--variety", variety.to_str().expect("utf8")]);
+    assert!(e.contains("v.toml") && e.contains("uav.noise"), "{e}");
+    std::fs::write(&variety, "[bed]\nkind = \"gravel\"\n").expect("write");
+    let e = run(&["--variety", variety.to_str().expect("utf8")]);
+    assert!(e.contains("v.toml") && e.contains("gravel"), "{e}");
     let e = run(&["--slope", "steep"]);
     assert!(e.contains("--slope"), "{e}");
     let e = run(&["--origin", "1,2"]);
@@ -218,4 +225,30 @@ fn mbes_beams_run_from_the_transducer_through_water() {
     assert!(seen > 500, "{seen} soundings on the blocks");
     // Spikes (1 %) pushed along the beam behind a surface are the only ones crossing.
     assert!(crossed * 50 <= seen, "{crossed} soundings seen through a block (of {seen} on blocks)");
+}
+
+#[test]
+fn a_varied_world_is_seeded_and_shows_its_variety() {
+    use blockscan::synth::Variety;
+    let cat = catalog();
+    let variety: Variety = toml::from_str(
+        "[bed]\nkind = \"rubble\"\nstone_size_h = [0.2, 0.3]\ncrest_cap_m = [0.3, 0.4]\n[shape]\nproportion_jitter = 0.1\nwear_h = [0.01, 0.02]\ndefects = [1, 2]\ndefect_depth_h = [0.01, 0.02]\n[sensor]\n\"uav.hole_fraction\" = [0.05, 0.1]\n\"uav.noise_sigma_m\" = [0.02, 0.03]\n",
+    )
+    .expect("variety");
+    let cfg = SynthConfig { blocks: 12, placement: Placement::Loose, sensors: Sensors::Uav, variety, ..SynthConfig::default() };
+    let mut cfg = cfg;
+    cfg.profile.water_level_m = -10.0;
+    let a = make_scene(&cat, &cfg, 5).expect("scene");
+    let b = make_scene(&cat, &cfg, 5).expect("scene");
+    assert_eq!(a.blocks, b.blocks);
+    assert_eq!(a.points, b.points);
+    let draw = a.variety.as_ref().expect("a draw");
+    assert!((0.02..0.03).contains(draw.sensor.get("uav.noise_sigma_m").expect("drawn")));
+    assert!(a.section.stone_size_m > 0.0 && a.section.crest_cap_m >= 0.3);
+    // A loose layer leaves the upper slope bare: no block centre above the covered share.
+    let top = a.section.toe_width_m + blockscan::synth::stack::LOOSE_SLOPE_SHARE * a.section.slope_width_m();
+    let h = cat.get("TP8").expect("TP8").height as f32;
+    assert!(a.blocks.iter().all(|b| b.translation.y < top as f32 + h), "a block above the loose layer's reach");
+    let ground = a.points.iter().filter(|p| p.instance < 1).count();
+    assert!(ground * 3 > a.points.len(), "bed shows between the blocks: {ground} of {}", a.points.len());
 }

@@ -10,6 +10,7 @@ use super::polish::{POLISH, polish};
 use super::retype::{debug_types, retype};
 use super::profile::StepTimes;
 use super::survey::Survey;
+use super::verifier::{Evidence, Verifier};
 
 /// How many of the `explained` points the segmentation calls block points.
 pub(super) fn called_block(explained: &[(u32, f32)], foreground: &[bool]) -> usize {
@@ -123,7 +124,21 @@ pub(super) fn assign(
                     }
                 }
             }
-            if ground || j.free > p.max_free_space || !p.inside_allowed(j.inside, e.len()) || !p.foreground_enough(called, e.len()) {
+            let rejected = if p.verify {
+                let n = e.len().max(1) as f64;
+                let evidence = Evidence {
+                    fitness: blocks[k].fit.winner().scores.fitness,
+                    thickness: j.thickness as f64,
+                    inside_share: j.inside as f64 / n,
+                    free: j.free as f64,
+                    foreground_share: called as f64 / n,
+                    mbes_share: e.iter().filter(|(i, _)| survey.is_mbes(*i)).count() as f64 / n,
+                };
+                !Verifier::builtin().accepts(&evidence)
+            } else {
+                ground || j.free > p.max_free_space || !p.inside_allowed(j.inside, e.len()) || !p.foreground_enough(called, e.len())
+            };
+            if rejected {
                 continue;
             }
             let already = e.iter().filter(|(i, _)| taken[*i as usize]).count();

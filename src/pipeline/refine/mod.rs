@@ -48,6 +48,7 @@ mod profile;
 mod retype;
 mod survey;
 mod turn;
+mod verifier;
 
 pub use bigger::BIGGER_MAX_OTHERS_SHARE;
 pub use calibrate::{REFERENCE_SIGMA_M, calibrate};
@@ -60,6 +61,7 @@ pub use profile::{StepTime, StepTimes};
 pub use retype::{RETYPE_GAIN, RETYPE_INSIDE_PENALTY, RETYPE_SIZE_RATIO};
 pub use survey::{Survey, TOP_CELL_M};
 pub use turn::{UNTANGLE_MARGIN, UNTANGLE_TIE, half_turns};
+pub use verifier::{Evidence, VERIFIER_FORMAT, Verifier};
 
 use crate::pose::{PoseModel, SegmentFit};
 use assign::assign;
