@@ -130,8 +130,8 @@ impl ClosestGrid {
             .map(|&[a, b, c]| {
                 // A sliver's normal is not accurate enough for a bound: no plane for it.
                 let (ab, ac) = (b - a, c - a);
-                let cross = ab.cross(ac);
-                if !(cross.length() >= 1e-2 * ab.length() * ac.length()) {
+                let (cross, limit) = (ab.cross(ac), 1e-2 * ab.length() * ac.length());
+                if cross.length().is_nan() || limit.is_nan() || cross.length() < limit {
                     return [0.0; 4];
                 }
                 let n = cross.normalize_or_zero();
