@@ -79,7 +79,7 @@ pub struct DetectArgs {
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=9))]
     pub runs: u16,
     /// Side of the square tiles the survey is detected in, overlap included (m; `0`: the
-    /// whole survey as one tile). Default: 14 diameters of the largest candidate type. Each
+    /// whole survey as one tile). Default: 20 diameters of the largest candidate type. Each
     /// tile keeps the blocks whose centre lies in its core; tiles run in parallel.
     #[arg(long, value_name = "M")]
     pub tile_size: Option<f32>,

@@ -24,8 +24,11 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
-/// Default side of a tile, in diameters of the largest candidate type.
-pub const TILE_SIDE_DIAMETERS: f32 = 14.0;
+/// Default side of a tile, in diameters of the largest candidate type (56.8 m for TP8).
+/// The overlap is detected twice: at 14 diameters it cost 17–23 % more CPU on a 1 M-point
+/// strip (5 tiles), at 20 about 11 % (3 tiles), for the same plan within seed noise and
+/// about twice the working data per tile (issue 44, `docs/experiments.md`).
+pub const TILE_SIDE_DIAMETERS: f32 = 20.0;
 /// Default overlap of neighbouring tiles, in diameters of the largest candidate type:
 /// half of it on each side of a core is the context a core block sees (its own points
 /// within half a diameter, the balls and bigger-type fits around it, its neighbours).
