@@ -86,8 +86,9 @@ fn detect_without_types_screens_the_catalog_on_the_largest_segments() {
         .expect("run");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let stdout = String::from_utf8_lossy(&out.stdout);
-    // The sample holds TP4 and TP8 only; the catalog has seven types.
-    assert!(stdout.contains("types screened on the") && stdout.contains(": TP4, TP8 (votes:"), "{stdout}");
+    // The sample holds TP4 and TP8 only; the catalog has seven types. Screening keeps the
+    // tetrapod sizes from one below the smallest voted and says what it left out.
+    assert!(stdout.contains("types screened on the") && stdout.contains("TP4, TP8") && stdout.contains("left out: TP25, DL5, DL10"), "{stdout}");
     let plan = blockscan::plan::read_plan(&plan_path).expect("plan");
     assert!(plan.blocks.len() >= 25, "{} blocks", plan.blocks.len());
     assert!(plan.blocks.iter().all(|b| b.type_name == "TP4" || b.type_name == "TP8"));
