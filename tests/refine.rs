@@ -306,8 +306,10 @@ fn a_big_block_fitted_as_a_small_one_is_refitted_big() {
             found.iter().any(|f| f.fit.winner().type_name == "TP8" && f.fit.winner().position.distance(position) < 0.1)
         };
         // The other ways to the TP8 off (re-typing from the wrong pose, the ball of all
-        // points around the block): only the bigger type's fit can find it.
-        let alone = RefineParams { retype: false, rehypothesise_mbes: false, rehypothesise_unexplained: 1.0, ..RefineParams::default() };
+        // points around the block), and the hand rules judging, which keep the wrong TP4
+        // (the learned verifier drops it, which opens other ways): only the bigger type's
+        // fit can find it.
+        let alone = RefineParams { retype: false, rehypothesise_mbes: false, rehypothesise_unexplained: 1.0, verify: false, ..RefineParams::default() };
         found_right.push((right(&RefineParams::default()), right(&alone), right(&RefineParams { rehypothesise_bigger: false, ..alone })));
     }
     eprintln!("(default, bigger fit alone, neither) per seed: {found_right:?}");

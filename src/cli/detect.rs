@@ -66,6 +66,10 @@ pub struct DetectArgs {
     /// by the fitted blocks, dropping duplicates, fitting leftovers). For comparisons.
     #[arg(long)]
     pub no_refine: bool,
+    /// Judge fitted blocks by the hand rules (free space, points inside, flatness, the
+    /// network's block call) instead of the learned verifier.
+    #[arg(long)]
+    pub hand_rules: bool,
     /// PPF model cache folder (default: the user cache).
     #[arg(long)]
     pub cache: Option<PathBuf>,
@@ -153,7 +157,7 @@ pub fn run(args: DetectArgs) -> Result<()> {
         model_cache: args.cache.clone().unwrap_or_else(default_cache_dir),
         seed: args.seed,
         min_points: 50,
-        refine: if args.no_refine { None } else { Some(RefineParams::default()) },
+        refine: if args.no_refine { None } else { Some(RefineParams { verify: !args.hand_rules, ..RefineParams::default() }) },
         clustering: args.clustering,
         runs: usize::from(args.runs),
     };
