@@ -3,6 +3,7 @@
 #   scripts/eval_families.sh SETS_DIR OUT_DIR [detect options, e.g. --classical]
 set -uo pipefail
 sets=$1; out=$2; shift 2
+export BLOCKSCAN=${BLOCKSCAN:-target/release/blockscan}
 for d in "$sets"/out/* "$sets"/dev/*; do
   fam=$(basename "$(dirname "$d")"); kind=$(basename "$d")
   r="$out/$fam/$kind"
