@@ -48,8 +48,12 @@ pub fn simulate(
     let margin = 2.0;
     let mut misalign = super::sensor::rng_for(seed, 0x7EAC, 0);
     let sd = profile.track_offset_m as f32;
-    let offsets: Vec<Vec3> =
+    let drawn: Vec<Vec3> =
         track_y.iter().map(|_| Vec3::new(gaussian(&mut misalign), gaussian(&mut misalign), gaussian(&mut misalign)) * sd).collect();
+    // The swaths are misaligned against each other; the survey as a whole is georeferenced
+    // (its mean offset is zero), so the blocks' true positions stay the survey's datum.
+    let mean = drawn.iter().copied().sum::<Vec3>() / drawn.len() as f32;
+    let offsets: Vec<Vec3> = drawn.iter().map(|o| *o - mean).collect();
     let cast_one = |rng: &mut rand_chacha::ChaCha8Rng| -> Option<SimPoint> {
         let track = rng.random_range(0..track_y.len());
         let ty = track_y[track];

@@ -97,8 +97,9 @@ pub struct MbesProfile {
     pub tracks: u32,
     /// Soundings cast per target point before thinning to the density.
     pub oversample: f64,
-    /// Misalignment of the swaths: each track's soundings are shifted by one offset
-    /// drawn per track, this standard deviation per axis (m).
+    /// Misalignment of the swaths against each other: each track's soundings are shifted by
+    /// one offset drawn per track, this standard deviation per axis (m), less the mean offset
+    /// of all tracks (the survey as a whole is georeferenced).
     pub track_offset_m: f64,
 }
 
@@ -317,7 +318,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("mbes", "track_spacing_m", "spacing of the ship tracks (m)"),
     ("mbes", "tracks", "number of ship tracks"),
     ("mbes", "oversample", "soundings cast per kept point before thinning"),
-    ("mbes", "track_offset_m", "σ per axis of each swath's misalignment (m)"),
+    ("mbes", "track_offset_m", "σ per axis of each swath's misalignment against the others (m)"),
 ];
 
 #[cfg(test)]
