@@ -1,11 +1,12 @@
 # The family table of scripts/eval_families.sh: per scene kind, detection P / R and strict recall on the
 # left-out families beside the dev (in-family) ones, and false detections on bare ground per 100 m² of
-# exposed bed. Usage: family_table.py RESULTS_DIR (holding out/KIND/*.eval.json and dev/KIND/*.eval.json).
+# exposed bed. Recall counts the blocks the survey sees (≥ 50 points of the scene, as `eval` reports them:
+# a sensor above water or from above cannot see a covered under-layer); "R all" counts every truth block. Usage: family_table.py RESULTS_DIR (holding out/KIND/*.eval.json and dev/KIND/*.eval.json).
 import json, glob, os, sys
 root = sys.argv[1]
 
 def pooled(folder):
-    t = dict(n=0, tp=0, stp=0, np=0, nt=0, fg=0, bed=0.0)
+    t = dict(n=0, tp=0, stp=0, np=0, nt=0, tpv=0, stpv=0, nv=0, fg=0, bed=0.0)
     for f in sorted(glob.glob(folder + '/*.eval.json')):
         try:
             d = json.load(open(f))
@@ -14,6 +15,11 @@ def pooled(folder):
         p = d['pose']; t['n'] += 1
         t['tp'] += p['correct']['true_positives']; t['stp'] += p['strictly_correct']['true_positives']
         t['np'] += p['predicted_blocks']; t['nt'] += p['truth_blocks']
+        if p.get('visible_truth_blocks') is not None:
+            t['nv'] += p['visible_truth_blocks']
+            t['tpv'] += p['correct_visible']['true_positives']; t['stpv'] += p['strictly_correct_visible']['true_positives']
+        else:
+            t['nv'] += p['truth_blocks']; t['tpv'] += p['correct']['true_positives']; t['stpv'] += p['strictly_correct']['true_positives']
         g = d.get('bare_ground')
         if g:
             t['fg'] += g['false_on_ground']; t['bed'] += g['exposed_bed_m2']
@@ -21,14 +27,14 @@ def pooled(folder):
 
 def cells(t):
     if t['n'] == 0:
-        return '–', '–', '–', '–'
+        return '–', '–', '–', '–', '–'
     r = lambda a, b: f"{100 * a / b:.1f}" if b else '–'
     ground = f"{100 * t['fg'] / t['bed']:.2f} ({t['fg']} on {t['bed']:.0f} m²)" if t['bed'] > 0 else '–'
-    return r(t['tp'], t['np']), r(t['tp'], t['nt']), r(t['stp'], t['nt']), ground
+    return r(t['tp'], t['np']), r(t['tpv'], t['nv']), r(t['stpv'], t['nv']), r(t['tp'], t['nt']), ground
 
 kinds = sorted({os.path.basename(k) for k in glob.glob(root + '/*/*')})
-print('| scene kind | scenes | left out: P | R | strict R | bare-ground false / 100 m² | dev: P | R | strict R | bare-ground false / 100 m² |')
-print('|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|')
+print('| scene kind | scenes | left out: P | R | strict R | R all | bare-ground false / 100 m² | dev: P | R | strict R | R all | bare-ground false / 100 m² |')
+print('|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|')
 total = {'out': None, 'dev': None}
 for k in kinds:
     o, d = pooled(f'{root}/out/{k}'), pooled(f'{root}/dev/{k}')

@@ -5,9 +5,10 @@
 //! times the work of two types) and a block seen in part has more wrong types to be taken
 //! for. A section's armour is built of one or two types, and its biggest segments show
 //! them: the [`SCREEN_SEGMENTS`] largest segments of at least [`SCREEN_MIN_POINTS`]
-//! points are fitted as every type, each fit of fitness ≥ [`SCREEN_MIN_FITNESS`] votes for
-//! its type, and a *family* stays when its types have together at least [`SCREEN_MIN_SHARE`]
-//! of the votes (and [`SCREEN_MIN_TYPE_VOTES`]). Of a family that stays, every size from the
+//! points are fitted as every type, each votes for the type it fits best (whatever that
+//! fitness: a noisier survey fits every type worse, and a bar on fitness would silence the
+//! votes of a family seen mostly by the noisier sensor), and a *family* stays when its
+//! types have together at least [`SCREEN_MIN_SHARE`] of the votes (and [`SCREEN_MIN_TYPE_VOTES`]). Of a family that stays, every size from the
 //! one below its smallest voted size up to its largest voted size is a candidate of the whole
 //! job: a section of one family often mixes sizes, the bigger blocks fill the largest
 //! segments, and the smaller ones may get no vote at all. With fewer than
@@ -23,8 +24,6 @@ use crate::pose::PoseModel;
 pub const SCREEN_SEGMENTS: usize = 24;
 /// Segments with fewer points are not screened.
 pub const SCREEN_MIN_POINTS: usize = 300;
-/// A screened fit votes when its fitness is at least this.
-pub const SCREEN_MIN_FITNESS: f64 = 0.8;
 /// A family stays when its types have at least this share of the votes (and [`SCREEN_MIN_TYPE_VOTES`]).
 pub const SCREEN_MIN_SHARE: f64 = 0.15;
 /// A family stays only with at least this many votes: two partial segments of one family
@@ -84,9 +83,7 @@ pub fn screen_types(segments: &[Segment], candidates: &[&PoseModel], options: &F
         // the surface a type should show without modelling occlusion by neighbours, which
         // favours a smaller type inside a big block seen in part.
         let Some(w) = fit.fits.iter().max_by(|a, b| a.scores.fitness.total_cmp(&b.scores.fitness).then(a.scores.score.total_cmp(&b.scores.score))) else { continue };
-        if w.scores.fitness >= SCREEN_MIN_FITNESS
-            && let Some(v) = votes.iter_mut().find(|(t, _)| *t == w.type_name)
-        {
+        if let Some(v) = votes.iter_mut().find(|(t, _)| *t == w.type_name) {
             v.1 += 1;
         }
     }
