@@ -50,11 +50,16 @@ fn block_type() -> &'static BlockType {
     catalog().get(TYPE).expect("type")
 }
 
-/// The design at the top of the untouched armour (its section raised by the armour's thickness).
+/// The design at the top of the untouched armour (its section raised by the armour's
+/// thickness), specified at the untouched armour's packing.
 fn design() -> Design {
     static DESIGN: OnceLock<Design> = OnceLock::new();
     DESIGN
-        .get_or_init(|| synth_case::design_at_armour_top(&scene().section, &truth(), catalog(), TYPE, ORIGIN).expect("design").0)
+        .get_or_init(|| {
+            let design = synth_case::design_at_armour_top(&scene().section, &truth(), catalog(), TYPE, ORIGIN).expect("design").0;
+            let packing = synth_case::armour_packing(&design, &truth(), catalog(), TYPE).expect("packing");
+            design.with_packing(packing).expect("a positive packing")
+        })
         .clone()
 }
 
@@ -106,11 +111,13 @@ fn support(plan: &Plan, new: &Plan, k: usize) -> (usize, bool) {
     let mesh = TriMesh::new(t.mesh.vertices.clone(), t.mesh.triangles.clone()).expect("mesh");
     let all = placed(plan, new);
     let me = all[plan.blocks.len() + k];
+    // Two blocks can touch while their centres are up to two bounding radii apart.
+    let reach = blockscan::supplement::ground::bounding_radius(t) as f32;
     let pose = |b: &PlacedBlock| parry3d::math::Pose::from_parts(b.translation, b.rotation);
     let touching = all
         .iter()
         .enumerate()
-        .filter(|&(i, b)| i != plan.blocks.len() + k && b.translation.distance(me.translation) < t.diameter as f32)
+        .filter(|&(i, b)| i != plan.blocks.len() + k && b.translation.distance(me.translation) < 2.0 * reach)
         .filter(|(_, b)| parry3d::query::distance(&pose(&me), &mesh, &pose(b), &mesh).expect("distance").distance <= 0.05)
         .count();
     let d = design();
@@ -147,6 +154,18 @@ fn blocks_taken_out_are_put_back_about_one_for_one() {
     assert!((net - REMOVED as f64).abs() <= 0.25 * REMOVED as f64, "{nf} new blocks ({nu} on the untouched scene) for {REMOVED} taken out");
     assert!(filled.summary.deficit_before.cells_short > untouched.summary.deficit_before.cells_short, "the hole is short");
     assert!(filled.summary.remaining_deficit.volume_m3 < filled.summary.deficit_before.volume_m3);
+    // Filled by packing: the hole's windows were short and are no longer.
+    assert_eq!(filled.summary.fill, "packing");
+    let (p0, p1) = (
+        filled.summary.packing_before.as_ref().expect("packing"),
+        filled.summary.packing_after.as_ref().expect("packing"),
+    );
+    let pu = untouched.summary.packing_before.as_ref().expect("packing");
+    assert!(
+        p0.cells_short > pu.cells_short && p1.cells_short < p0.cells_short,
+        "short windows: untouched {pu:?}, holed {p0:?} → {p1:?}"
+    );
+    assert!(p1.lowest_share > p0.lowest_share, "{p0:?} → {p1:?}");
 
     // The plan: new blocks only, supplemental, ids after the as-built's largest, in the stretch.
     let largest = holed.blocks.iter().map(|b| b.id).max().expect("blocks");

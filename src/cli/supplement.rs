@@ -71,6 +71,11 @@ pub struct SupplementArgs {
     /// below the design surface.
     #[arg(long, default_value_t = 0.25)]
     pub tolerance_rel: f64,
+    /// What the new blocks fill up to: `packing` (the design's `packing`, else the catalog's
+    /// for the type, in every window of one diameter that holds less than 75 % of it) or
+    /// `level` (the design surface in every cell lying below it by more than --tolerance-rel).
+    #[arg(long, value_enum, default_value_t = supplement::Fill::Packing)]
+    pub fill: supplement::Fill,
     /// A new block is rejected when it reaches deeper than this (m) into another block.
     #[arg(long, default_value_t = supplement::PlaceParams::default().max_penetration_m)]
     pub max_penetration_m: f64,
@@ -108,6 +113,7 @@ pub fn run(args: SupplementArgs) -> Result<()> {
     let mut params = SupplementParams::new(args.type_name.clone(), args.seed);
     params.cell_rel = args.cell_rel;
     params.tolerance_rel = args.tolerance_rel;
+    params.fill = args.fill;
     params.place.max_penetration_m = args.max_penetration_m;
     params.layer_thickness_m = args.layer_thickness_m;
     params.explained_m = args.explained_m;
@@ -168,6 +174,13 @@ pub struct SupplementBench {
     /// Block type of the armour and of the new blocks.
     #[arg(long = "type", default_value = "TP2")]
     pub type_name: String,
+    /// What the new blocks fill the armour up to (as `supplement --fill`); with `packing` the
+    /// design's packing is the complete armour's.
+    #[arg(long, value_enum, default_value_t = supplement::Fill::Packing)]
+    pub fill: supplement::Fill,
+    /// How the synthetic armour is put on the slope.
+    #[arg(long, value_enum, default_value_t = crate::synth::Placement::Random)]
+    pub placement: crate::synth::Placement,
     /// Seed of the first scene (and of its placement).
     #[arg(long, default_value_t = 21)]
     pub seed: u64,
@@ -236,7 +249,7 @@ struct BenchScene {
 
 fn bench_scene(args: &SupplementBench, catalog: &crate::catalog::Catalog, seed: u64, keep_dir: Option<&Path>) -> Result<BenchScene> {
     use crate::supplement::synth_case;
-    use crate::synth::{Placement, Sensors, SynthConfig, make_scene};
+    use crate::synth::{Sensors, SynthConfig, make_scene};
     let Some(block_type) = catalog.get(&args.type_name) else {
         anyhow::bail!("--type {}: not in the built-in catalog", args.type_name);
     };
@@ -244,7 +257,7 @@ fn bench_scene(args: &SupplementBench, catalog: &crate::catalog::Catalog, seed: 
     let mut config = SynthConfig {
         types: vec![(args.type_name.clone(), 1.0)],
         blocks: args.blocks,
-        placement: Placement::Random,
+        placement: args.placement,
         sensors: Sensors::Uav,
         ..SynthConfig::default()
     };
@@ -253,6 +266,8 @@ fn bench_scene(args: &SupplementBench, catalog: &crate::catalog::Catalog, seed: 
     let scene = make_scene(catalog, &config, seed)?;
     let truth = scene.truth_plan(catalog, crate::shipped::CATALOG_NAME, origin);
     let (design, armour_m) = synth_case::design_at_armour_top(&scene.section, &truth, catalog, &args.type_name, origin).map_err(|e| anyhow!(e))?;
+    let packing = synth_case::armour_packing(&design, &truth, catalog, &args.type_name).map_err(|e| anyhow!(e))?;
+    let design = design.with_packing(packing)?;
     let removed = synth_case::top_layer_patch(&scene, &design, origin, args.remove);
     let mut as_built = truth.clone();
     as_built.blocks.retain(|b| !removed.contains(&(b.id as usize - 1)));
@@ -265,15 +280,40 @@ fn bench_scene(args: &SupplementBench, catalog: &crate::catalog::Catalog, seed: 
     let survey = if args.clouds { holed.as_ref().map(|h| synth_case::survey_of(h, origin)) } else { None };
     let mut params = SupplementParams::new(args.type_name.clone(), seed);
     params.tolerance_rel = args.tolerance_rel;
+    params.fill = args.fill;
     // The untouched scene is measured by the same sensors when the holed one is.
     let survey_untouched = if args.clouds { Some(synth_case::survey_of(&scene, origin)) } else { None };
     let untouched = supplement::supplement(&truth, &design, catalog, survey_untouched.as_ref(), &params)?;
     let started = Instant::now();
     let filled = supplement::supplement(&as_built, &design, catalog, survey.as_ref(), &params)?;
     let seconds = started.elapsed().as_secs_f64();
+    // New blocks over the hole (within one block diameter, in plan, of a block taken out),
+    // on the holed and on the untouched scene: how much of the count is the hole's.
+    let hole: Vec<[f64; 2]> = truth
+        .blocks
+        .iter()
+        .filter(|b| removed.contains(&(b.id as usize - 1)))
+        .map(|b| [b.position[0], b.position[1]])
+        .collect();
+    let over_hole = |plan: &crate::plan::Plan| {
+        plan.blocks
+            .iter()
+            .filter(|b| {
+                hole.iter().any(|h| {
+                    (h[0] - b.position[0]).hypot(h[1] - b.position[1]) <= block_type.diameter
+                })
+            })
+            .count()
+    };
+    let (hole_untouched, hole_holed) = (over_hole(&untouched.plan), over_hole(&filled.plan));
     let p = &filled.summary.placement;
+    let ceiling = filled
+        .summary
+        .centre_ceiling_m
+        .map(|c| (c * 100.0).round() / 100.0);
     let placement = format!(
-        "drops {} (kept {}, unsettled {}, lost {}, overlapping {}, unsupported {}, no help {}), {} steps; stopped: {}; cells short {} → {}",
+        "packing {packing:.3}, centre ceiling {:?} m; over the hole {hole_untouched} → {hole_holed}; drops {} (kept {}, unsettled {}, lost {}, overlapping {}, unsupported {}, no help {}), {} steps; stopped: {}; cells short {} → {}",
+        ceiling,
         p.drops,
         p.kept,
         p.unsettled,

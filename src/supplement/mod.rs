@@ -8,7 +8,13 @@
 //!    measured against the design level at its own offset, of the posed as-built block meshes
 //!    (catalog surface samples and vertices) and of the ground; a cell is short when its top
 //!    lies more than [`SupplementParams::tolerance_rel`] × the new type's height below the
-//!    design surface, and a short cell is then filled up to the design surface.
+//!    design surface. [`packing`]: over the same grid, the as-built blocks' packing (blocks ×
+//!    Dn² per m² of design surface) in a window of [`SupplementParams::window_rel`] × the
+//!    diameter around each cell, against the design's packing (its `packing`, else the
+//!    catalog's for the new type); a window is short below `1 −`
+//!    [`SupplementParams::packing_tolerance`] of it. [`SupplementParams::fill`] says which
+//!    measure decides how many blocks go where: by default the packing, whose counts add up
+//!    (a hole of `n` blocks lacks `n` blocks), with the level where no packing is known.
 //! 2. [`ground`]: the ground. With survey clouds, the points no posed as-built block explains
 //!    (farther than [`SupplementParams::explained_m`] from every block's surface): per column
 //!    their 90th-percentile height is the column's ground top, and their median per lattice
@@ -17,8 +23,10 @@
 //!    default [`LAYER_COEFFICIENT`] × 2 × Dn of the new type: a two-layer armour) stands in:
 //!    the under-layer the armour was designed to lie on.
 //! 3. [`place`]: new blocks dropped by rapier above the deepest short cell, one at a time,
-//!    kept when at rest, not interpenetrating, supported and helpful; until no cell is short
-//!    or no drop helps. Only [`crate::synth::collider::block_collider`] (the convex
+//!    kept when at rest, not interpenetrating, supported and helpful (by packing: centred in
+//!    a short window and no higher above the design surface than the as-built blocks'
+//!    centres, [`centre_ceiling_m`]); until every short cell or window is filled up to the
+//!    design or no drop helps. Only [`crate::synth::collider::block_collider`] (the convex
 //!    decomposition) and [`crate::synth::stack::random_rotation`] are shared with the
 //!    synthetic stacking, whose world is private to it; the material constants are the same.
 //! 4. The result: a `blockscan-plan/1` plan of the new blocks only (status `supplemental`,
@@ -29,6 +37,7 @@
 
 pub mod deficit;
 pub mod ground;
+pub mod packing;
 pub mod place;
 pub mod synth_case;
 
@@ -39,6 +48,7 @@ use crate::plan::{Block, Plan, PlanError, Status};
 use deficit::{Deficit, DeficitStats, Grid, Top};
 use glam::{DMat3, DVec3};
 use ground::{PosedBlock, SurveyGround};
+use packing::{Packing, PackingStats};
 pub use place::{NewBlock, PlaceParams, PlaceReport};
 use serde::Serialize;
 use std::path::Path;
@@ -66,8 +76,28 @@ pub struct SupplementParams {
     /// Survey points closer than this (m) to an as-built block's surface, or inside it, are
     /// explained by that block; the others are ground (0.10 m).
     pub explained_m: f64,
+    /// What the new blocks fill the armour up to.
+    pub fill: Fill,
+    /// Radius of the window a cell's packing is counted in, as a share of the new type's
+    /// diameter (1.0).
+    pub window_rel: f64,
+    /// A window is short when it holds less than `1 −` this share of the design packing (0.25).
+    pub packing_tolerance: f64,
     /// Physics and acceptance (seed, penetration, contacts, settling, stop rules).
     pub place: PlaceParams,
+}
+
+/// What [`supplement`] fills the armour up to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Fill {
+    /// The design packing (the design's `packing`, else the catalog's for the new type) in
+    /// every window that falls short of it, with every new block centred below the design
+    /// surface ([`packing`]); the level rule where neither gives a packing.
+    Packing,
+    /// The design surface in every cell whose armour surface lies below it beyond the
+    /// tolerance ([`deficit`]).
+    Level,
 }
 
 impl SupplementParams {
@@ -79,6 +109,9 @@ impl SupplementParams {
             tolerance_rel: 0.25,
             layer_thickness_m: None,
             explained_m: 0.10,
+            fill: Fill::Packing,
+            window_rel: 1.0,
+            packing_tolerance: 0.25,
             place: PlaceParams { seed, ..PlaceParams::default() },
         }
     }
@@ -89,6 +122,8 @@ impl SupplementParams {
             ("cell_rel", self.cell_rel),
             ("tolerance_rel", self.tolerance_rel),
             ("explained_m", self.explained_m),
+            ("window_rel", self.window_rel),
+            ("packing_tolerance", self.packing_tolerance),
             ("max_penetration_m", self.place.max_penetration_m),
             ("contact_m", self.place.contact_m),
             ("max_settle_time_s", self.place.max_settle_time_s as f64),
@@ -200,6 +235,17 @@ pub struct Summary {
     pub deficit_before: DeficitStats,
     /// The deficit left after the new blocks (the remaining deficit).
     pub remaining_deficit: DeficitStats,
+    /// What the new blocks filled up to: `packing` or `level`.
+    pub fill: String,
+    /// The as-built armour's packing (with `fill` = `packing`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub packing_before: Option<PackingStats>,
+    /// The packing after the new blocks (with `fill` = `packing`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub packing_after: Option<PackingStats>,
+    /// How high above the design surface a new block's centre could stand (m; with `fill` = `packing`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub centre_ceiling_m: Option<f64>,
     /// Centres (chainage m, offset m) of the cells still short.
     pub cells_still_short: Vec<(f64, f64)>,
     /// What the placement did.
@@ -289,7 +335,26 @@ pub fn supplement(
     let origin = DVec3::new(design.start.x, design.start.y, level);
     let placer = place::Placer::new(design, &grid, &surface, &catalog.blocks, &near, new_type, origin, params.place.clone())
         .map_err(SupplementError::Mesh)?;
-    let (kept, report) = placer.fill(&mut top, tolerance_m);
+    let target = match params.fill {
+        Fill::Packing => design.packing.or(t.packing),
+        Fill::Level => None,
+    };
+    let (kept, report, packing_figures) = match target {
+        Some(target) => {
+            let mut packing = Packing::new(design, &grid, target, params.window_rel * t.diameter);
+            for b in &near {
+                packing.add(design, &grid, b.position, catalog.blocks[b.type_index].volume.cbrt().powi(2));
+            }
+            let before = packing.stats(params.packing_tolerance);
+            let ceiling = centre_ceiling_m(design, &near);
+            let (kept, report) = placer.fill_to_packing(&mut top, &mut packing, params.packing_tolerance, tolerance_m, ceiling);
+            (kept, report, Some((before, packing.stats(params.packing_tolerance), ceiling)))
+        }
+        None => {
+            let (kept, report) = placer.fill(&mut top, tolerance_m);
+            (kept, report, None)
+        }
+    };
     let after = Deficit::of(&top, &grid, tolerance_m);
 
     let first_id = as_built.blocks.iter().map(|b| b.id).max().unwrap_or(0) + 1;
@@ -318,12 +383,36 @@ pub fn supplement(
         survey: survey_figures,
         deficit_before: before,
         remaining_deficit: after.stats(),
+        fill: if packing_figures.is_some() { "packing" } else { "level" }.into(),
+        packing_before: packing_figures.as_ref().map(|p| p.0.clone()),
+        packing_after: packing_figures.as_ref().map(|p| p.1.clone()),
+        centre_ceiling_m: packing_figures.map(|p| p.2),
         cells_still_short: after.short_cells().into_iter().map(|c| grid.centre(c)).collect(),
         placement: report,
         seed: params.place.seed,
     };
     Ok(Supplement { plan, summary, blocks: kept })
 }
+
+/// How high above the design surface (m) a new block's centre may stand: as high as the
+/// as-built blocks' centres inside the stretch stand ([`CENTRE_CEILING_QUANTILE`] of their
+/// heights above it), the design surface itself when there are none. A block standing higher
+/// is on top of the layer, not in it.
+pub fn centre_ceiling_m(design: &Design, blocks: &[PosedBlock]) -> f64 {
+    let mut heights: Vec<f64> = blocks
+        .iter()
+        .filter(|b| design.contains_xy(b.position.truncate()))
+        .filter_map(|b| design.height_above_profile(b.position))
+        .collect();
+    if heights.is_empty() {
+        return 0.0;
+    }
+    heights.sort_by(f64::total_cmp);
+    heights[((heights.len() - 1) as f64 * CENTRE_CEILING_QUANTILE).round() as usize]
+}
+
+/// Share of the as-built blocks' centres that lie no higher than the ceiling of the new ones.
+pub const CENTRE_CEILING_QUANTILE: f64 = 0.9;
 
 /// Raises `top` by the posed meshes of `blocks` (their catalog surface samples and vertices).
 pub fn add_blocks(top: &mut Top, design: &Design, grid: &Grid, catalog: &Catalog, blocks: &[PosedBlock]) {

@@ -4,15 +4,17 @@
 //! cell, settled, and kept only when it is at rest inside the stretch, interpenetrates no
 //! block by more than the allowed depth (checked on the catalog meshes with parry, not on
 //! the colliders), rests on at least two blocks or the ground (contacts of rapier's narrow
-//! phase), and makes up at least [`PlaceParams::min_help_rel`] of its own volume of the
-//! deficit. A kept block becomes fixed, so later drops cannot
-//! disturb what was checked.
+//! phase), and helps: filling to the level ([`Placer::fill`]), it makes up at least
+//! [`PlaceParams::min_help_rel`] of its own volume of the deficit; filling to the packing
+//! ([`Placer::fill_to_packing`]), it is centred in a short window and not on top of the
+//! layer. A kept block becomes fixed, so later drops cannot disturb what was checked.
 //!
 //! Physics runs in a local frame (`world − origin`, f32), as survey coordinates are too
 //! large for f32.
 
 use super::deficit::{Deficit, Grid, Top};
 use super::ground::{GroundSurface, PosedBlock, bounding_radius};
+use super::packing::Packing;
 use crate::catalog::BlockType;
 use crate::design::Design;
 use crate::geom::overlap::{penetration_depth, solid};
@@ -24,6 +26,9 @@ use rand_chacha::ChaCha8Rng;
 use rapier3d::prelude::*;
 use serde::Serialize;
 use std::collections::HashMap;
+
+/// Two blocks whose colliders touch rest on each other when their meshes come this close (m).
+pub const MESH_CONTACT_M: f64 = 0.05;
 
 /// Settling and acceptance settings of the placement.
 #[derive(Clone, Debug, PartialEq)]
@@ -116,6 +121,16 @@ struct Fixed {
     type_index: usize,
     rotation: Quat,
     translation: Vec3,
+}
+
+/// A settled drop that passed the physical checks.
+struct Landing {
+    rotation: Quat,
+    translation: Vec3,
+    world: DVec3,
+    contacts: usize,
+    on_ground: bool,
+    penetration: f64,
 }
 
 enum Outcome {
@@ -245,24 +260,26 @@ impl<'a> Placer<'a> {
                 break "block limit";
             }
             self.report.drops += 1;
-            match self.drop_at(target, top, &deficit, &works) {
-                Outcome::Kept(b) => {
-                    in_a_row = 0;
-                    self.report.kept += 1;
-                    kept.push(b);
-                }
-                other => {
-                    failures[target] += 1;
-                    in_a_row += 1;
-                    match other {
-                        Outcome::Unsettled => self.report.unsettled += 1,
-                        Outcome::Lost => self.report.lost += 1,
-                        Outcome::Overlapping => self.report.overlapping += 1,
-                        Outcome::Unsupported => self.report.unsupported += 1,
-                        Outcome::NoHelp => self.report.no_help += 1,
-                        Outcome::Kept(_) => {}
-                    }
-                }
+            let before = deficit.works_volume_m3(&works);
+            let min_help = self.params.min_help_rel * self.types[self.new_type].volume;
+            let mut raised_top = None;
+            let outcome = self.drop_at(target, &mut |placer, l| {
+                let raised = placer.raised(top, l.rotation, l.translation);
+                let helps = before
+                    - Deficit::of(&raised, placer.grid, deficit.tolerance_m)
+                        .works_volume_m3(&works)
+                    >= min_help;
+                raised_top = helps.then_some(raised);
+                helps
+            });
+            if let Some(raised) = raised_top {
+                *top = raised;
+            }
+            if self.tally(outcome, &mut kept) {
+                in_a_row = 0;
+            } else {
+                failures[target] += 1;
+                in_a_row += 1;
             }
         };
         self.report.stopped = stopped.to_string();
@@ -272,14 +289,126 @@ impl<'a> Placer<'a> {
         (kept, self.report)
     }
 
+    /// Drops blocks until every window of the works holds the target packing, or drops stop
+    /// helping. A cell whose window holds less than `1 − tolerance` of `packing`'s target,
+    /// and whose armour surface (`top`) lies more than `level_tolerance_m` below the design
+    /// surface, joins the works: the level says where there is room, the packing how many
+    /// blocks it takes. The works are filled up to the target (less half a new block per
+    /// window) while they have room below the design surface. A drop is kept when, besides landing well, its centre lies in the window of a
+    /// cell of the works that still lacks at least half a new block, and at most `ceiling_m`
+    /// above the design surface (a block standing higher is outside the layer). `top` and
+    /// `packing` count every kept block.
+    pub fn fill_to_packing(
+        mut self,
+        top: &mut Top,
+        packing: &mut Packing,
+        tolerance: f64,
+        level_tolerance_m: f64,
+        ceiling_m: f64,
+    ) -> (Vec<NewBlock>, PlaceReport) {
+        let dn2 = self.types[self.new_type].volume.cbrt().powi(2);
+        let mut kept = Vec::new();
+        let mut failures = vec![0usize; self.grid.len()];
+        let mut works = vec![false; self.grid.len()];
+        let mut in_a_row = 0;
+        let stopped = loop {
+            // Room: the armour surface lies below the design surface there (points no block
+            // explains, such as blocks missing from the plan but standing on site, fill it).
+            let level = Deficit::of(top, self.grid, level_tolerance_m);
+            let room: Vec<bool> = level.per_cell_m.iter().map(|d| *d > 0.0).collect();
+            for (c, w) in works.iter_mut().enumerate() {
+                *w |= level.is_short(c) && packing.share(c) < 1.0 - tolerance;
+            }
+            let mut targets: Vec<usize> = (0..self.grid.len())
+                .filter(|&c| works[c] && room[c] && packing.lacking_m2(c) >= 0.5 * dn2)
+                .collect();
+            targets.sort_by(|&a, &b| {
+                packing
+                    .lacking_m2(b)
+                    .total_cmp(&packing.lacking_m2(a))
+                    .then(a.cmp(&b))
+            });
+            if targets.is_empty() {
+                break "filled";
+            }
+            let Some(&target) = targets
+                .iter()
+                .find(|&&c| failures[c] < self.params.tries_per_cell)
+            else {
+                break "every short cell tried";
+            };
+            if in_a_row >= self.params.max_failed {
+                break "no drop helps";
+            }
+            if kept.len() >= self.params.max_blocks {
+                break "block limit";
+            }
+            self.report.drops += 1;
+            let outcome = self.drop_at(target, &mut |placer, l| {
+                let (c, o) = placer.design.chainage_offset(l.world.truncate());
+                let in_layer = placer
+                    .design
+                    .height_above_profile(l.world)
+                    .is_some_and(|h| h <= ceiling_m);
+                // It counts in the window of every cell whose window holds its cell (windows are
+                // discs): it helps when one of them is a short window of the works.
+                in_layer
+                    && placer.grid.cell_of(c, o).is_some_and(|cell| {
+                        room[cell]
+                            && packing
+                                .window_of(cell)
+                                .iter()
+                                .any(|&w| works[w] && packing.lacking_m2(w) >= 0.5 * dn2)
+                    })
+            });
+            if let Outcome::Kept(b) = &outcome {
+                packing.add(self.design, self.grid, b.position, dn2);
+                *top = self.raised(
+                    top,
+                    (b.rotation.as_quat()).normalize(),
+                    (b.position - self.origin).as_vec3(),
+                );
+            }
+            if self.tally(outcome, &mut kept) {
+                in_a_row = 0;
+            } else {
+                failures[target] += 1;
+                in_a_row += 1;
+            }
+        };
+        self.report.stopped = stopped.to_string();
+        self.report.cells_in_works = works.iter().filter(|&&w| w).count();
+        self.report.works_below_design = (0..works.len())
+            .filter(|&c| works[c] && packing.lacking_m2(c) >= 0.5 * dn2)
+            .count();
+        (kept, self.report)
+    }
+
+    /// Counts an outcome in the report (and a kept block in `kept`); true when kept.
+    fn tally(&mut self, outcome: Outcome, kept: &mut Vec<NewBlock>) -> bool {
+        match outcome {
+            Outcome::Kept(b) => {
+                self.report.kept += 1;
+                kept.push(b);
+                return true;
+            }
+            Outcome::Unsettled => self.report.unsettled += 1,
+            Outcome::Lost => self.report.lost += 1,
+            Outcome::Overlapping => self.report.overlapping += 1,
+            Outcome::Unsupported => self.report.unsupported += 1,
+            Outcome::NoHelp => self.report.no_help += 1,
+        }
+        false
+    }
+
     /// Local point of (chainage, offset) at survey height z.
     fn local(&self, chainage: f64, offset: f64, z: f64) -> Vec3 {
         let xy = self.design.world_xy(chainage, offset);
         (DVec3::new(xy.x, xy.y, z) - self.origin).as_vec3()
     }
 
-    /// One drop above `cell`: settle, check, keep or remove.
-    fn drop_at(&mut self, cell: usize, top: &mut Top, deficit: &Deficit, works: &[bool]) -> Outcome {
+    /// One drop above `cell`: settle, check, keep or remove; `helps` judges a landed block.
+    fn drop_at(&mut self, cell: usize, helps: &mut dyn FnMut(&Self, &Landing) -> bool) -> Outcome {
         let (c, o) = self.grid.centre(cell);
         let jc = self.rng.random_range(-0.35..0.35) * self.grid.cell_chainage_m;
         let jo = self.rng.random_range(-0.35..0.35) * self.grid.cell_offset_m;
@@ -305,7 +434,11 @@ impl<'a> Placer<'a> {
         let collider = ColliderBuilder::new(self.new_shape.clone()).density(2.3).friction(0.8).restitution(0.05).build();
         let (handle, collider_handle) = self.physics.insert(body, collider);
         let settled = self.settle(handle);
-        let outcome = self.judge(handle, collider_handle, settled, top, deficit, works);
+        let outcome = match self.landing(handle, collider_handle, settled) {
+            Ok(l) if helps(self, &l) => self.keep(collider_handle, l),
+            Ok(_) => Outcome::NoHelp,
+            Err(why) => why,
+        };
         match &outcome {
             Outcome::Kept(_) => {
                 if let Some(b) = self.physics.bodies.get_mut(handle) {
@@ -346,19 +479,18 @@ impl<'a> Placer<'a> {
         self.ground.height(c, o)
     }
 
-    fn judge(
+    /// Where a settled drop came to rest, when it is inside the stretch, interpenetrates no
+    /// block beyond the allowed depth and is supported; else why not.
+    fn landing(
         &mut self,
         handle: RigidBodyHandle,
         collider: ColliderHandle,
         settled: bool,
-        top: &mut Top,
-        deficit: &Deficit,
-        works: &[bool],
-    ) -> Outcome {
+    ) -> Result<Landing, Outcome> {
         if !settled {
-            return Outcome::Unsettled;
+            return Err(Outcome::Unsettled);
         }
-        let Some(body) = self.physics.bodies.get(handle) else { return Outcome::Lost };
+        let Some(body) = self.physics.bodies.get(handle) else { return Err(Outcome::Lost) };
         let pose = *body.position();
         let (rotation, translation) = (pose.rotation.normalize(), pose.translation);
         let world = self.origin + translation.as_dvec3();
@@ -366,17 +498,28 @@ impl<'a> Placer<'a> {
         let (lo, hi) = self.design.offset_range();
         let inside = self.design.in_stretch(c) && o >= lo && o <= hi;
         if !translation.is_finite() || !inside || world.z < self.ground.height(c, o) - self.radius[self.new_type] as f64 {
-            return Outcome::Lost;
+            return Err(Outcome::Lost);
         }
         let penetration = self.deepest_penetration(rotation, translation);
         if penetration > self.params.max_penetration_m {
-            return Outcome::Overlapping;
+            return Err(Outcome::Overlapping);
         }
-        let (contacts, on_ground) = self.contacts(collider);
+        let (contacts, on_ground) = self.contacts(collider, rotation, translation);
         if !(on_ground || contacts >= 2) {
-            return Outcome::Unsupported;
+            return Err(Outcome::Unsupported);
         }
-        let before = deficit.works_volume_m3(works);
+        Ok(Landing {
+            rotation,
+            translation,
+            world,
+            contacts,
+            on_ground,
+            penetration,
+        })
+    }
+
+    /// `top` raised by the new block at `rotation`, `translation` (local frame).
+    fn raised(&self, top: &Top, rotation: Quat, translation: Vec3) -> Top {
         let mut raised = top.clone();
         let t = &self.types[self.new_type];
         for (p, _) in &t.samples {
@@ -385,19 +528,19 @@ impl<'a> Placer<'a> {
         for v in &t.mesh.vertices {
             raised.add(self.design, self.grid, self.origin + (rotation * *v + translation).as_dvec3());
         }
-        let after = Deficit::of(&raised, self.grid, deficit.tolerance_m).works_volume_m3(works);
-        if before - after < self.params.min_help_rel * t.volume {
-            return Outcome::NoHelp;
-        }
-        *top = raised;
+        raised
+    }
+
+    /// Makes a landed block part of the world (fixed for later drops) and returns it.
+    fn keep(&mut self, collider: ColliderHandle, l: Landing) -> Outcome {
         self.fixed_of_collider.insert(collider, self.fixed.len());
-        self.fixed.push(Fixed { type_index: self.new_type, rotation, translation });
+        self.fixed.push(Fixed { type_index: self.new_type, rotation: l.rotation, translation: l.translation });
         Outcome::Kept(NewBlock {
-            rotation: rotation.as_dquat().normalize(),
-            position: world,
-            contacts,
-            on_ground,
-            penetration_m: penetration,
+            rotation: l.rotation.as_dquat().normalize(),
+            position: l.world,
+            contacts: l.contacts,
+            on_ground: l.on_ground,
+            penetration_m: l.penetration,
         })
     }
 
@@ -424,8 +567,15 @@ impl<'a> Placer<'a> {
     }
 
     /// Blocks the new collider touches (narrow-phase contact points closer than
-    /// `contact_m`), and whether it touches the ground.
-    fn contacts(&mut self, collider: ColliderHandle) -> (usize, bool) {
+    /// `contact_m`) whose catalog meshes also come within [`MESH_CONTACT_M`] of the new
+    /// block's mesh at `rotation`, `translation` (the convex parts of the colliders stand a
+    /// little off the meshes), and whether it touches the ground.
+    fn contacts(
+        &mut self,
+        collider: ColliderHandle,
+        rotation: Quat,
+        translation: Vec3,
+    ) -> (usize, bool) {
         self.physics.detect_collisions(&(), &());
         let mut others = Vec::new();
         let mut on_ground = false;
@@ -443,6 +593,22 @@ impl<'a> Placer<'a> {
         }
         others.sort_unstable();
         others.dedup();
-        (others.len(), on_ground)
+        let Some(own) = self.solids.get(&self.new_type) else {
+            return (0, on_ground);
+        };
+        let me = parry3d::math::Pose::from_parts(translation, rotation);
+        let touching = others
+            .iter()
+            .filter(|&&k| {
+                let f = &self.fixed[k];
+                let Some(other) = self.solids.get(&f.type_index) else {
+                    return false;
+                };
+                let them = parry3d::math::Pose::from_parts(f.translation, f.rotation);
+                parry3d::query::distance(&me, own, &them, other)
+                    .is_ok_and(|d| d.distance as f64 <= MESH_CONTACT_M)
+            })
+            .count();
+        (touching, on_ground)
     }
 }

@@ -77,6 +77,32 @@ pub fn design_at_armour_top(
     Ok((design_of_section(section, thickness, margin, origin)?, thickness))
 }
 
+/// The packing (blocks × Dn² per m² of design surface) of the blocks of `truth` over the
+/// stretch of `design`: what a complete synthetic armour is specified at, so that "complete"
+/// means the same in a test case as on site.
+pub fn armour_packing(
+    design: &Design,
+    truth: &crate::plan::Plan,
+    catalog: &crate::catalog::Catalog,
+    type_name: &str,
+) -> Result<f64, String> {
+    use super::packing::Packing;
+    let t = catalog
+        .get(type_name)
+        .ok_or_else(|| format!("type {type_name:?} is not in the catalog"))?;
+    let grid = super::deficit::Grid::over(
+        design,
+        super::SupplementParams::new(type_name, 0).cell_rel * t.diameter,
+    );
+    let mut packing = Packing::new(design, &grid, 1.0, 0.0);
+    for b in &truth.blocks {
+        if let Some(bt) = catalog.get(&b.type_name) {
+            packing.add(design, &grid, b.position_vec(), bt.volume.cbrt().powi(2));
+        }
+    }
+    Ok(packing.stats(0.0).stretch)
+}
+
 /// Indices (into `scene.blocks`) of `n` top-layer blocks in one patch: among the blocks
 /// lying higher above the ground than the median, inside the design's stretch, the nearest
 /// to the middle of the slope. Fewer when the scene has fewer.
