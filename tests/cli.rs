@@ -212,24 +212,34 @@ fn detect_runs_the_whole_job_on_the_sample() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/model"));
 }
 
-/// Blocks matched at IoU 0.5 by `segment` with `--clustering`, from its report.
+/// Blocks matched at IoU 0.5 by `segment` with `--clustering`, from its report, and the
+/// labelled cloud it wrote.
 #[cfg(feature = "learn")]
-fn matched_by(clustering: &str) -> usize {
-    let out = blockscan().current_dir(root()).args(["segment", "assets/samples/sample_uav.ply", "--clustering", clustering]).output().expect("run");
+fn matched_by(clustering: &str) -> (usize, Vec<u8>) {
+    let dir = tempfile::tempdir().expect("tmp");
+    let labels = dir.path().join("labels.ply");
+    let out = blockscan()
+        .current_dir(root())
+        .args(["segment", "assets/samples/sample_uav.ply", "--clustering", clustering, "--out"])
+        .arg(&labels)
+        .output()
+        .expect("run");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let stdout = String::from_utf8_lossy(&out.stdout);
     let line = stdout.lines().find(|l| l.starts_with("segmentation at IoU 0.5")).unwrap_or_else(|| panic!("no report: {stdout}"));
     let (_, rest) = line.split_once('(').unwrap_or_else(|| panic!("{line}"));
-    rest.split_whitespace().next().and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("{line}"))
+    let matched = rest.split_whitespace().next().and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("{line}"));
+    (matched, std::fs::read(&labels).expect("labels written"))
 }
 
 #[cfg(feature = "learn")]
 #[test]
 fn segment_forms_instances_the_way_asked() {
-    // On the sample the shipped network's votes scatter too widely for density peaks;
-    // regions merged by their mean votes match about twice as many blocks (13 against 6
-    // of 27 when this was written).
-    let (offset, regions) = (matched_by("offset"), matched_by("regions"));
-    assert!(regions > offset + 3, "regions {regions}, offset {offset}");
-    assert_eq!(matched_by("regions"), regions, "deterministic");
+    // Density peaks of the votes and regions merged by their mean votes are two ways of
+    // forming instances: each finds blocks of the sample (a third of its 30 at least), they
+    // label the points differently, and each is deterministic.
+    let ((offset, offset_labels), (regions, region_labels)) = (matched_by("offset"), matched_by("regions"));
+    assert!(offset >= 10 && regions >= 10, "regions {regions}, offset {offset}");
+    assert_ne!(offset_labels, region_labels, "--clustering made no difference");
+    assert_eq!(matched_by("regions"), (regions, region_labels), "deterministic");
 }
