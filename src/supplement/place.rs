@@ -247,19 +247,10 @@ impl<'a> Placer<'a> {
             // Cells of the works below the design surface, deepest first.
             let mut targets: Vec<usize> = (0..self.grid.len()).filter(|&c| works[c] && deficit.per_cell_m[c] > 0.0).collect();
             targets.sort_by(|&a, &b| deficit.per_cell_m[b].total_cmp(&deficit.per_cell_m[a]).then(a.cmp(&b)));
-            if targets.is_empty() {
-                break "filled";
-            }
-            let Some(&target) = targets.iter().find(|&&c| failures[c] < self.params.tries_per_cell) else {
-                break "every short cell tried";
+            let target = match self.next_drop(&targets, &failures, in_a_row, kept.len()) {
+                Ok(target) => target,
+                Err(why) => break why,
             };
-            if in_a_row >= self.params.max_failed {
-                break "no drop helps";
-            }
-            if kept.len() >= self.params.max_blocks {
-                break "block limit";
-            }
-            self.report.drops += 1;
             let before = deficit.works_volume_m3(&works);
             let min_help = self.params.min_help_rel * self.types[self.new_type].volume;
             let mut raised_top = None;
@@ -275,12 +266,7 @@ impl<'a> Placer<'a> {
             if let Some(raised) = raised_top {
                 *top = raised;
             }
-            if self.tally(outcome, &mut kept) {
-                in_a_row = 0;
-            } else {
-                failures[target] += 1;
-                in_a_row += 1;
-            }
+            in_a_row = if self.tally(outcome, &mut kept) { 0 } else { self.failed_at(target, &mut failures, in_a_row) };
         };
         self.report.stopped = stopped.to_string();
         let deficit = Deficit::of(top, self.grid, tolerance_m);
@@ -328,22 +314,10 @@ impl<'a> Placer<'a> {
                     .total_cmp(&packing.lacking_m2(a))
                     .then(a.cmp(&b))
             });
-            if targets.is_empty() {
-                break "filled";
-            }
-            let Some(&target) = targets
-                .iter()
-                .find(|&&c| failures[c] < self.params.tries_per_cell)
-            else {
-                break "every short cell tried";
+            let target = match self.next_drop(&targets, &failures, in_a_row, kept.len()) {
+                Ok(target) => target,
+                Err(why) => break why,
             };
-            if in_a_row >= self.params.max_failed {
-                break "no drop helps";
-            }
-            if kept.len() >= self.params.max_blocks {
-                break "block limit";
-            }
-            self.report.drops += 1;
             let outcome = self.drop_at(target, &mut |placer, l| {
                 let (c, o) = placer.design.chainage_offset(l.world.truncate());
                 let in_layer = placer
@@ -369,12 +343,7 @@ impl<'a> Placer<'a> {
                     (b.position - self.origin).as_vec3(),
                 );
             }
-            if self.tally(outcome, &mut kept) {
-                in_a_row = 0;
-            } else {
-                failures[target] += 1;
-                in_a_row += 1;
-            }
+            in_a_row = if self.tally(outcome, &mut kept) { 0 } else { self.failed_at(target, &mut failures, in_a_row) };
         };
         self.report.stopped = stopped.to_string();
         self.report.cells_in_works = works.iter().filter(|&&w| w).count();
@@ -382,6 +351,31 @@ impl<'a> Placer<'a> {
             .filter(|&c| works[c] && packing.lacking_m2(c) >= 0.5 * dn2)
             .count();
         (kept, self.report)
+    }
+
+    /// The cell to drop the next block above: the first of `targets` (most wanted first) not
+    /// yet given up; or why placement stops. Counts the drop.
+    fn next_drop(&mut self, targets: &[usize], failures: &[usize], in_a_row: usize, kept: usize) -> Result<usize, &'static str> {
+        if targets.is_empty() {
+            return Err("filled");
+        }
+        let Some(&target) = targets.iter().find(|&&c| failures[c] < self.params.tries_per_cell) else {
+            return Err("every short cell tried");
+        };
+        if in_a_row >= self.params.max_failed {
+            return Err("no drop helps");
+        }
+        if kept >= self.params.max_blocks {
+            return Err("block limit");
+        }
+        self.report.drops += 1;
+        Ok(target)
+    }
+
+    /// Counts a drop above `target` that was not kept; returns the failures in a row.
+    fn failed_at(&self, target: usize, failures: &mut [usize], in_a_row: usize) -> usize {
+        failures[target] += 1;
+        in_a_row + 1
     }
 
     /// Counts an outcome in the report (and a kept block in `kept`); true when kept.
