@@ -26,8 +26,11 @@ design profile lowered by the layer thickness (--layer-thickness-m, default 2 x 
 of the new type). New blocks are dropped by physics (rapier) above the deepest short cell,
 one at a time with a seeded random orientation, and kept when they come to rest inside
 the stretch, reach no deeper than --max-penetration-m into another block (mesh check), rest
-on two blocks or the ground, and put at least 30 % of their volume where blocks are
-missing; until no cell is short or --max-failed drops in a row were not kept.
+on two blocks or the ground, and help: with --fill packing (the default) they are centred
+in a part of the works (cells short by level whose window of one diameter holds less than
+75 % of the design packing) that together still lacks half a block or more; with --fill
+level they put at least 30 % of their volume where blocks are missing. Until nothing is
+short or --max-failed drops in a row were not kept.
 
 SUPPLEMENT.json is a blockscan-plan/1 plan of the new blocks only (status supplemental,
 ids after the as-built's largest) with a `summary` object: count, total_mass_t, per_5m,
@@ -196,7 +199,8 @@ pub struct SupplementBench {
     pub tolerance_rel: f64,
     /// Write the first scene's case here: `before.ply` (UAV cloud of the holed scene),
     /// `as_built.json`, `design.toml`, `supplement.json`, `after.json` (as-built +
-    /// supplemental blocks).
+    /// supplemental blocks), and the untouched scene's `untouched.json` (its truth plan) and
+    /// `untouched_supplement.json`.
     #[arg(long)]
     pub keep: Option<PathBuf>,
 }
@@ -312,7 +316,9 @@ fn bench_scene(args: &SupplementBench, catalog: &crate::catalog::Catalog, seed: 
         .centre_ceiling_m
         .map(|c| (c * 100.0).round() / 100.0);
     let placement = format!(
-        "packing {packing:.3}, centre ceiling {:?} m; over the hole {hole_untouched} → {hole_holed}; drops {} (kept {}, unsettled {}, lost {}, overlapping {}, unsupported {}, no help {}), {} steps; stopped: {}; cells short {} → {}",
+        "design offsets {:.2}–{:.2} m, packing {packing:.3}, centre ceiling {:?} m; over the hole {hole_untouched} → {hole_holed}; drops {} (kept {}, unsettled {}, lost {}, overlapping {}, unsupported {}, no help {}), {} steps; stopped: {}; cells short {} → {}",
+        design.offset_range().0,
+        design.offset_range().1,
         ceiling,
         p.drops,
         p.kept,
@@ -336,6 +342,8 @@ fn bench_scene(args: &SupplementBench, catalog: &crate::catalog::Catalog, seed: 
         let mut after = as_built.clone();
         after.blocks.extend(filled.plan.blocks.iter().cloned());
         crate::plan::write_plan(&dir.join("after.json"), &after)?;
+        crate::plan::write_plan(&dir.join("untouched.json"), &truth)?;
+        supplement::write_supplement(&dir.join("untouched_supplement.json"), &untouched)?;
     }
     Ok(BenchScene {
         blocks: scene.blocks.len(),

@@ -81,6 +81,40 @@ impl Grid {
         Some(ic * self.offsets + io)
     }
 
+    /// The connected parts (cells sharing an edge or a corner) of the cells where `mask`
+    /// is true, each in increasing cell order, ordered by their first cell.
+    pub fn components(&self, mask: &[bool]) -> Vec<Vec<usize>> {
+        let mut part = vec![usize::MAX; self.len()];
+        let mut parts = Vec::new();
+        for start in 0..self.len() {
+            if !mask.get(start).copied().unwrap_or(false) || part[start] != usize::MAX {
+                continue;
+            }
+            let k = parts.len();
+            let mut cells = vec![start];
+            part[start] = k;
+            let mut i = 0;
+            while i < cells.len() {
+                let (ic, io) = ((cells[i] / self.offsets) as i64, (cells[i] % self.offsets) as i64);
+                for (dc, dof) in [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)] {
+                    let (nc, no) = (ic + dc, io + dof);
+                    if nc < 0 || no < 0 || nc >= self.chainages as i64 || no >= self.offsets as i64 {
+                        continue;
+                    }
+                    let n = nc as usize * self.offsets + no as usize;
+                    if mask.get(n).copied().unwrap_or(false) && part[n] == usize::MAX {
+                        part[n] = k;
+                        cells.push(n);
+                    }
+                }
+                i += 1;
+            }
+            cells.sort_unstable();
+            parts.push(cells);
+        }
+        parts
+    }
+
     /// (chainage, offset) of a cell's centre (m).
     pub fn centre(&self, cell: usize) -> (f64, f64) {
         let (ic, io) = (cell / self.offsets, cell % self.offsets);
@@ -250,6 +284,21 @@ mod tests {
             Some((0.0, 6.0)),
         )
         .expect("design")
+    }
+
+    #[test]
+    fn components_join_cells_sharing_an_edge_or_a_corner() {
+        let g = Grid::over(&design(), 2.0); // 3 × 4 cells
+        assert_eq!((g.chainages, g.offsets), (3, 4));
+        let mut mask = vec![false; g.len()];
+        // (0,0) and (1,1) touch at a corner; (0,3) and (2,3) stand alone.
+        for (ic, io) in [(0, 0), (1, 1), (0, 3), (2, 3)] {
+            mask[ic * g.offsets + io] = true;
+        }
+        let parts = g.components(&mask);
+        assert_eq!(parts, vec![vec![0, 5], vec![3], vec![11]]);
+        assert!(g.components(&vec![false; g.len()]).is_empty());
+        assert_eq!(g.components(&vec![true; g.len()]), vec![(0..g.len()).collect::<Vec<_>>()]);
     }
 
     #[test]

@@ -88,6 +88,12 @@ impl Packing {
         self.target * area - held
     }
 
+    /// Σ Dn² the cells `cells` together lack to reach the target (m²; negative when they
+    /// hold more): each block counts once, in the cell under its centre.
+    pub fn lacking_over(&self, cells: &[usize]) -> f64 {
+        cells.iter().filter(|&&c| c < self.dn2.len()).map(|&c| self.target * self.surface_m2[c] - self.dn2[c]).sum()
+    }
+
     /// The share of the target the window of `cell` holds.
     pub fn share(&self, cell: usize) -> f64 {
         let (held, area) = self.window(cell);
@@ -152,6 +158,9 @@ mod tests {
         assert_eq!(p.add(&d, &grid, DVec3::new(xy.x, xy.y, 3.0), 0.5), Some(cell));
         assert!((p.lacking_m2(cell) - (1.25f64.sqrt() - 0.5)).abs() < 1e-9);
         assert!((p.share(cell) - 0.5 / 1.25f64.sqrt()).abs() < 1e-9);
+        // Over several cells each block counts once, in the cell under its centre.
+        let next = grid.cell_of(3.5, 2.5).expect("cell");
+        assert!((p.lacking_over(&[cell, next]) - (2.0 * 1.25f64.sqrt() - 0.5)).abs() < 1e-9);
     }
 
     #[test]

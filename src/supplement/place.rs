@@ -6,8 +6,8 @@
 //! the colliders), rests on at least two blocks or the ground (contacts of rapier's narrow
 //! phase), and helps: filling to the level ([`Placer::fill`]), it makes up at least
 //! [`PlaceParams::min_help_rel`] of its own volume of the deficit; filling to the packing
-//! ([`Placer::fill_to_packing`]), it is centred in a short window and not on top of the
-//! layer. A kept block becomes fixed, so later drops cannot disturb what was checked.
+//! ([`Placer::fill_to_packing`]), it is centred in a part of the works that still lacks
+//! blocks and not on top of the layer. A kept block becomes fixed, so later drops cannot disturb what was checked.
 //!
 //! Physics runs in a local frame (`world − origin`, f32), as survey coordinates are too
 //! large for f32.
@@ -92,10 +92,12 @@ pub struct PlaceReport {
     pub no_help: usize,
     /// Simulation steps.
     pub steps: usize,
-    /// Cells of the works: every cell that was short at some point; each is filled up to the
-    /// design surface, not only to within the tolerance.
+    /// Cells of the works: filling to the level, every cell that was short at some point
+    /// (each filled up to the design surface, not only to within the tolerance); filling to
+    /// the packing, the cells short by both level and packing.
     pub cells_in_works: usize,
-    /// Cells of the works still below the design surface at the end.
+    /// Cells of the works still below the design surface at the end (to the packing: the
+    /// cells of parts that still lack half a block or more).
     pub works_below_design: usize,
     /// Why placement stopped: `filled`, `no drop helps`, `every short cell tried` or `block limit`.
     pub stopped: String,
@@ -275,15 +277,16 @@ impl<'a> Placer<'a> {
         (kept, self.report)
     }
 
-    /// Drops blocks until every window of the works holds the target packing, or drops stop
+    /// Drops blocks until every part of the works holds the target packing, or drops stop
     /// helping. A cell whose window holds less than `1 − tolerance` of `packing`'s target,
-    /// and whose armour surface (`top`) lies more than `level_tolerance_m` below the design
-    /// surface, joins the works: the level says where there is room, the packing how many
-    /// blocks it takes. The works are filled up to the target (less half a new block per
-    /// window) while they have room below the design surface. A drop is kept when, besides landing well, its centre lies in the window of a
-    /// cell of the works that still lacks at least half a new block, and at most `ceiling_m`
-    /// above the design surface (a block standing higher is outside the layer). `top` and
-    /// `packing` count every kept block.
+    /// and whose armour surface (`top`: the as-built blocks and the points no block explains)
+    /// lies more than `level_tolerance_m` below the design surface, joins the works: the level
+    /// says where there is room, the packing how many blocks it takes. Room is judged on the
+    /// as-built surface, before any new block. Each connected part of the works is filled
+    /// until its cells together lack less than half a new block. A drop is kept when, besides
+    /// landing well, its centre lies in a cell with room of a part still lacking, at most
+    /// `ceiling_m` above the design surface (a block standing higher is outside the layer).
+    /// `top` and `packing` count every kept block.
     pub fn fill_to_packing(
         mut self,
         top: &mut Top,
@@ -295,61 +298,50 @@ impl<'a> Placer<'a> {
         let dn2 = self.types[self.new_type].volume.cbrt().powi(2);
         let mut kept = Vec::new();
         let mut failures = vec![0usize; self.grid.len()];
-        let mut works = vec![false; self.grid.len()];
         let mut in_a_row = 0;
-        let stopped = loop {
-            // Room: the armour surface lies below the design surface there (points no block
-            // explains, such as blocks missing from the plan but standing on site, fill it).
-            let level = Deficit::of(top, self.grid, level_tolerance_m);
-            let room: Vec<bool> = level.per_cell_m.iter().map(|d| *d > 0.0).collect();
-            for (c, w) in works.iter_mut().enumerate() {
-                *w |= level.is_short(c) && packing.share(c) < 1.0 - tolerance;
+        // Room: the as-built armour surface (its blocks and the points no block explains, such
+        // as blocks missing from the plan but standing on site) lies below the design surface.
+        // It is judged once, before any new block: the legs of new blocks reach the design
+        // surface long before the packing is back, so they must not close it.
+        let level = Deficit::of(top, self.grid, level_tolerance_m);
+        let room: Vec<bool> = level.per_cell_m.iter().map(|d| *d > 0.0).collect();
+        let works: Vec<bool> = (0..self.grid.len()).map(|c| level.is_short(c) && packing.share(c) < 1.0 - tolerance).collect();
+        // Each connected part of the works is filled until its cells together hold the
+        // target: each block counts once, in the cell under its centre, so the blocks of the
+        // complete armour at a hole's rim count as much as the new ones, and the fill does not
+        // chase the packing of the armour around the hole as every window filled to the target
+        // would.
+        let parts = self.grid.components(&works);
+        let mut part_of = vec![None; self.grid.len()];
+        for (k, part) in parts.iter().enumerate() {
+            for &c in part {
+                part_of[c] = Some(k);
             }
-            let mut targets: Vec<usize> = (0..self.grid.len())
-                .filter(|&c| works[c] && room[c] && packing.lacking_m2(c) >= 0.5 * dn2)
-                .collect();
-            targets.sort_by(|&a, &b| {
-                packing
-                    .lacking_m2(b)
-                    .total_cmp(&packing.lacking_m2(a))
-                    .then(a.cmp(&b))
-            });
+        }
+        let stopped = loop {
+            let lacking: Vec<bool> = parts.iter().map(|p| packing.lacking_over(p) >= 0.5 * dn2).collect();
+            let open = |cell: usize| room[cell] && part_of[cell].is_some_and(|k| lacking[k]);
+            let mut targets: Vec<usize> = (0..self.grid.len()).filter(|&c| open(c)).collect();
+            targets.sort_by(|&a, &b| packing.lacking_m2(b).total_cmp(&packing.lacking_m2(a)).then(a.cmp(&b)));
             let target = match self.next_drop(&targets, &failures, in_a_row, kept.len()) {
                 Ok(target) => target,
                 Err(why) => break why,
             };
             let outcome = self.drop_at(target, &mut |placer, l| {
                 let (c, o) = placer.design.chainage_offset(l.world.truncate());
-                let in_layer = placer
-                    .design
-                    .height_above_profile(l.world)
-                    .is_some_and(|h| h <= ceiling_m);
-                // It counts in the window of every cell whose window holds its cell (windows are
-                // discs): it helps when one of them is a short window of the works.
-                in_layer
-                    && placer.grid.cell_of(c, o).is_some_and(|cell| {
-                        room[cell]
-                            && packing
-                                .window_of(cell)
-                                .iter()
-                                .any(|&w| works[w] && packing.lacking_m2(w) >= 0.5 * dn2)
-                    })
+                let in_layer = placer.design.height_above_profile(l.world).is_some_and(|h| h <= ceiling_m);
+                in_layer && placer.grid.cell_of(c, o).is_some_and(open)
             });
             if let Outcome::Kept(b) = &outcome {
                 packing.add(self.design, self.grid, b.position, dn2);
-                *top = self.raised(
-                    top,
-                    (b.rotation.as_quat()).normalize(),
-                    (b.position - self.origin).as_vec3(),
-                );
+                *top = self.raised(top, (b.rotation.as_quat()).normalize(), (b.position - self.origin).as_vec3());
             }
             in_a_row = if self.tally(outcome, &mut kept) { 0 } else { self.failed_at(target, &mut failures, in_a_row) };
         };
         self.report.stopped = stopped.to_string();
         self.report.cells_in_works = works.iter().filter(|&&w| w).count();
-        self.report.works_below_design = (0..works.len())
-            .filter(|&c| works[c] && packing.lacking_m2(c) >= 0.5 * dn2)
-            .count();
+        self.report.works_below_design =
+            parts.iter().filter(|p| packing.lacking_over(p) >= 0.5 * dn2).map(|p| p.len()).sum();
         (kept, self.report)
     }
 
