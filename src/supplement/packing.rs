@@ -100,12 +100,6 @@ impl Packing {
         if area > 0.0 { held / (self.target * area) } else { 1.0 }
     }
 
-    /// The cells of the window of `cell` (empty outside the grid). Windows are discs, so
-    /// `a` is in the window of `b` exactly when `b` is in the window of `a`.
-    pub fn window_of(&self, cell: usize) -> &[usize] {
-        self.windows.get(cell).map_or(&[], |w| w.as_slice())
-    }
-
     fn window(&self, cell: usize) -> (f64, f64) {
         self.windows.get(cell).map_or((0.0, 0.0), |w| w.iter().fold((0.0, 0.0), |(h, a), &k| (h + self.dn2[k], a + self.surface_m2[k])))
     }
