@@ -190,6 +190,10 @@ pub struct SupplementBench {
     /// Scenes, of seeds `--seed`, `--seed` + 1, ...
     #[arg(long, default_value_t = 1)]
     pub scenes: u64,
+    /// Added to each scene's seed to seed `supplement`'s drops, so that the spread that comes
+    /// from the drops alone can be told from the spread between scenes.
+    #[arg(long, default_value_t = 0)]
+    pub drop_seed_offset: u64,
     /// Measure the holed scene with the UAV and take the ground from its points (else the
     /// design profile minus the layer thickness).
     #[arg(long)]
@@ -282,7 +286,7 @@ fn bench_scene(args: &SupplementBench, catalog: &crate::catalog::Catalog, seed: 
         None
     };
     let survey = if args.clouds { holed.as_ref().map(|h| synth_case::survey_of(h, origin)) } else { None };
-    let mut params = SupplementParams::new(args.type_name.clone(), seed);
+    let mut params = SupplementParams::new(args.type_name.clone(), seed.wrapping_add(args.drop_seed_offset));
     params.tolerance_rel = args.tolerance_rel;
     params.fill = args.fill;
     // The untouched scene is measured by the same sensors when the holed one is.
