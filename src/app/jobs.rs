@@ -396,7 +396,15 @@ pub fn run_pipeline(scene: Arc<Scene>, catalog: Option<Arc<Catalog>>, types: Opt
         r.fraction(f);
     };
     let catalog_ref = catalog.path.display().to_string();
-    let d = crate::pipeline::detect(&scene, &catalog, &catalog_ref, &options, &progress, &r.cancel).map_err(|e| {
+    // The MBES lines aligned on a copy, as `blockscan detect` does: the open scene stays as read.
+    let aligned = crate::cloud::swath::has_beams(&scene).then(|| {
+        let mut copy = (*scene).clone();
+        if let Some(s) = crate::cloud::swath::align_swaths(&mut copy, &crate::cloud::swath::SwathParams::default()) {
+            r.log(s.summary());
+        }
+        copy
+    });
+    let d = crate::pipeline::detect(aligned.as_ref().unwrap_or(&scene), &catalog, &catalog_ref, &options, &progress, &r.cancel).map_err(|e| {
         if r.cancel.load(Ordering::Relaxed) { JobError::Cancelled } else { JobError::Failed(format!("detect: {e:#}")) }
     })?;
     r.log(format!(

@@ -66,6 +66,10 @@ pub struct DetectArgs {
     /// by the fitted blocks, dropping duplicates, fitting leftovers). For comparisons.
     #[arg(long)]
     pub no_refine: bool,
+    /// Keep the MBES survey lines where they were measured: skip moving each line (found from
+    /// the soundings' beams) onto its neighbours and the UAV cloud before detection.
+    #[arg(long)]
+    pub no_swath_alignment: bool,
     /// Judge fitted blocks by the hand rules (free space, points inside, flatness, the
     /// network's block call) instead of the learned verifier.
     #[arg(long)]
@@ -142,7 +146,14 @@ fn human(s: f64) -> String {
 pub fn run(args: DetectArgs) -> Result<()> {
     let started = Instant::now();
     let inputs = parse_inputs(&args.files, args.sensor);
-    let (scene, _) = Scene::read(&inputs)?;
+    let (mut scene, _) = Scene::read(&inputs)?;
+    // The labelled cloud holds the points as they were read, whatever alignment moves.
+    let as_read: Vec<Vec<glam::Vec3>> = if args.labels.is_some() { scene.clouds.iter().map(|c| c.points.clone()).collect() } else { Vec::new() };
+    if !args.no_swath_alignment {
+        if let Some(r) = crate::cloud::swath::align_swaths(&mut scene, &crate::cloud::swath::SwathParams::default()) {
+            eprintln!("{} (--no-swath-alignment to keep them as measured)", r.summary());
+        }
+    }
     let read_s = started.elapsed().as_secs_f64();
     let catalog = load_catalog(args.catalog.as_deref())?;
     let segmentation = segmentation(&args);
@@ -203,8 +214,8 @@ pub fn run(args: DetectArgs) -> Result<()> {
     }
     if let (Some(path), Some(labels)) = (&args.labels, &tiled.labels) {
         let mut cloud = Cloud::new(Sensor::Other);
-        for c in &scene.clouds {
-            cloud.points.extend_from_slice(&c.points);
+        for points in &as_read {
+            cloud.points.extend_from_slice(points);
         }
         cloud.fields.push(Field { name: "instance".into(), values: FieldValues::Int(labels.clone()) });
         write_ply(path, scene.origin, &cloud)?;
