@@ -22,7 +22,8 @@ use std::num::NonZero;
 /// Settings of [`align_swaths`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct SwathParams {
-    /// Transducer positions closer than this in plan belong to one line (m).
+    /// Transducer positions fall in plan cells of this size (m); soundings whose cells touch
+    /// belong to one line. Lines that cross, or run on through a turn, join into one.
     pub link_m: f32,
     /// Lines with fewer soundings are left as they are.
     pub min_points: usize,
@@ -64,11 +65,13 @@ pub struct SwathReport {
     pub lines: usize,
     /// Whether the lines were aligned to the UAV cloud (else to their own mean).
     pub to_uav: bool,
-    /// Translation applied to each line (m), in the order the lines were found.
+    /// Translation found for each line (m), in the order the lines were found; applied
+    /// unless `skipped` says why not.
     pub shifts_m: Vec<[f32; 3]>,
-    /// Median distance between paired points of different lines or clouds, before (m).
+    /// Median distance of a sounding to the surface of another line or the UAV cloud near
+    /// it, in the first round (m).
     pub gap_before_m: f32,
-    /// The same after.
+    /// The same once the lines are moved (pairs made afresh) (m).
     pub gap_after_m: f32,
     /// Why nothing was applied, when nothing was.
     pub skipped: Option<String>,
@@ -83,7 +86,7 @@ impl SwathReport {
             None => {
                 let shifts: Vec<String> = self.shifts_m.iter().map(|s| format!("({:+.1}, {:+.1}, {:+.1})", 100.0 * s[0], 100.0 * s[1], 100.0 * s[2])).collect();
                 format!(
-                    "swaths: {} MBES lines moved {to} by {} cm; median gap between overlapping lines {:.1} → {:.1} cm",
+                    "swaths: {} MBES lines moved {to} by {} cm; median gap between overlapping soundings {:.1} → {:.1} cm",
                     self.lines,
                     shifts.join(" "),
                     100.0 * self.gap_before_m,
@@ -103,7 +106,7 @@ pub fn has_beams(scene: &Scene) -> bool {
 type At = (usize, usize);
 
 /// Aligns the scene's MBES survey lines ([module notes](self)); `None` when there is nothing
-/// to align (fewer than two lines and no UAV cloud beside one, or no beams).
+/// to align (no beams, or one line and no UAV cloud).
 pub fn align_swaths(scene: &mut Scene, params: &SwathParams) -> Option<SwathReport> {
     let (lines, uav) = groups(scene, params);
     if lines.is_empty() || (lines.len() < 2 && uav.len() < params.min_points) {
@@ -124,11 +127,18 @@ pub fn align_swaths(scene: &mut Scene, params: &SwathParams) -> Option<SwathRepo
     for _ in 0..params.rounds.max(1) {
         let trees: Vec<Option<ImmutableKdTree<f32, 3>>> = points.iter().map(|p| tree(p)).collect();
         let pairs = pairs(&points, &trees, params);
+        if pairs.is_empty() && gap_before.is_none() {
+            return Some(SwathReport { lines: groups.len() - first_line, skipped: Some("no two lines overlap: left as measured".into()), ..SwathReport::default() });
+        }
         gap = median_abs(&pairs);
         gap_before.get_or_insert(gap);
         to_uav = with_uav && pairs.iter().any(|p| p.a == 0 || p.b == 0);
         let Some(step) = solve(&pairs, groups.len(), if to_uav { Some(0) } else { None }, first_line, params.vertical_only) else { break };
         for (k, s) in step.iter().enumerate() {
+            // The UAV cloud, once the lines meet it, holds still.
+            if to_uav && k == 0 {
+                continue;
+            }
             shifts[k] += *s;
             for p in &mut points[k] {
                 *p += *s;
@@ -178,7 +188,11 @@ fn groups(scene: &Scene, params: &SwathParams) -> (Vec<Vec<At>>, Vec<At>) {
     for (c, cloud) in scene.clouds.iter().enumerate() {
         let per_point = cloud.field("sensor");
         for (i, p) in cloud.points.iter().enumerate() {
-            let code = per_point.and_then(|f| f.values.get_f64(i)).map(|v| v as i32).unwrap_or(cloud.sensor.code());
+            let code = match per_point.map(|f| f.values.get_f64(i)) {
+                Some(Some(v)) if v.is_finite() => v as i32,
+                Some(_) => continue,
+                None => cloud.sensor.code(),
+            };
             if code == Sensor::Uav.code() {
                 uav.push((c, i));
             } else if code == Sensor::Mbes.code() {
@@ -299,7 +313,7 @@ fn median_abs(pairs: &[Pair]) -> f32 {
     g[g.len() / 2]
 }
 
-/// One Gauss–Newton step of the groups' translations: minimises Σ w (n · (s_a − s_b) + gap)²
+/// One least-squares step of the groups' translations: minimises Σ w (n · (s_a − s_b) + gap)²
 /// with Huber weights; `fixed` holds a group still, else the lines (from `first_line` on)
 /// keep a mean step of zero. `None` when the system cannot be solved.
 fn solve(pairs: &[Pair], groups: usize, fixed: Option<usize>, first_line: usize, vertical_only: bool) -> Option<Vec<Vec3>> {
@@ -423,6 +437,25 @@ mod tests {
             assert!((s[2] + offsets[k].z).abs() < 0.01, "line {k}: moved {s:?}, was off by {:?}", offsets[k]);
         }
         assert!(r.summary().contains("3 MBES lines moved onto each other"), "{}", r.summary());
+    }
+
+    #[test]
+    fn lines_move_onto_the_uav_cloud_which_stays() {
+        let offsets = [Vec3::new(0.0, 0.0, 0.06), Vec3::new(0.0, 0.0, 0.02)];
+        let mut scene = survey(&[(0.0, offsets[0]), (3.0, offsets[1])]);
+        // The UAV saw the same surface where it is, without beams.
+        let mut uav = Cloud::new(Sensor::Uav);
+        let lines = survey(&[(0.0, Vec3::ZERO), (3.0, Vec3::ZERO)]);
+        uav.points = lines.clouds[0].points.iter().step_by(2).copied().collect();
+        uav.recompute_bounds(DVec3::ZERO);
+        scene.clouds.push(uav);
+        let before = scene.clouds[1].points.clone();
+        let r = align_swaths(&mut scene, &SwathParams::default()).expect("lines to align");
+        assert!(r.to_uav && r.skipped.is_none(), "{r:?}");
+        for (k, s) in r.shifts_m.iter().enumerate() {
+            assert!((s[2] + offsets[k].z).abs() < 0.01, "line {k}: moved {s:?}, was off by {:?}", offsets[k]);
+        }
+        assert_eq!(scene.clouds[1].points, before, "the UAV cloud moved");
     }
 
     #[test]
