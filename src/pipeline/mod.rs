@@ -199,7 +199,7 @@ pub fn survey_points(scene: &Scene) -> (Vec<Vec3>, Vec<i32>) {
 /// Every point's beam vector ([`crate::cloud::Cloud::beam`]; zero where unknown), in the
 /// order of [`survey_points`]; empty when no cloud carries beams.
 pub fn survey_beams(scene: &Scene) -> Vec<Vec3> {
-    if !scene.clouds.iter().any(|c| c.field(crate::cloud::BEAM_FIELDS[0]).is_some()) {
+    if !crate::cloud::swath::has_beams(scene) {
         return Vec::new();
     }
     scene.clouds.iter().flat_map(|c| (0..c.len()).map(move |i| c.beam(i).unwrap_or(Vec3::ZERO))).collect()
