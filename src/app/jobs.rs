@@ -396,11 +396,11 @@ pub fn run_pipeline(scene: Arc<Scene>, catalog: Option<Arc<Catalog>>, types: Opt
         r.fraction(f);
     };
     let catalog_ref = catalog.path.display().to_string();
-    // The MBES lines aligned on a copy, as `blockscan detect` does: the open scene stays as read.
-    let aligned = crate::cloud::swath::has_beams(&scene).then(|| {
+    // The survey conditioned on a copy, as `blockscan detect` does: the open scene stays as read.
+    let aligned = crate::pipeline::needs_conditioning(&scene).then(|| {
         let mut copy = (*scene).clone();
-        if let Some(s) = crate::cloud::swath::align_swaths(&mut copy, &crate::cloud::swath::SwathParams::default()) {
-            r.log(s.summary());
+        for (_, line) in crate::pipeline::condition_survey(&mut copy, crate::pipeline::Conditioning::default()) {
+            r.log(line);
         }
         copy
     });

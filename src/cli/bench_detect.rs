@@ -197,6 +197,11 @@ pub fn run(args: DetectBench) -> Result<()> {
     let tiling = crate::pipeline::tiles::Tiling { size_m: args.tile_size.unwrap_or(tiling.size_m), ..tiling };
     let clocks = crate::clock::CpuReading::now();
     let t = Instant::now();
+    // As `detect` does before its stages: MBES lines aligned, soundings smoothed.
+    let mut scene = scene;
+    let conditioned = crate::pipeline::condition_survey(&mut scene, crate::pipeline::Conditioning::default());
+    let condition_s = t.elapsed().as_secs_f64();
+    let condition_cpu = clocks.zip(crate::clock::CpuReading::now()).map(|(a, b)| b.since(&a).process_s);
     let run = TiledRun { tiling, choice: TileChoice::All, finished: Vec::new(), on_tile: &|_| Ok(()), progress: &|_| {}, labels: false, parallel_tiles: args.parallel_tiles };
     let d = detect_tiled(&scene, &catalog, &args.catalog.display().to_string(), &options, run, &cancel)?;
     let total = t.elapsed().as_secs_f64();
@@ -208,6 +213,17 @@ pub fn run(args: DetectBench) -> Result<()> {
     // others' work too: only the totals are exact.
     let exact = at_once <= 1;
     let stage = |wall: f64, cpu_s: f64| if exact { row(wall, cpu_s, n) } else { format!("{wall:.2} | | | ") };
+    if !conditioned.is_empty() {
+        let steps: Vec<&str> = conditioned.iter().map(|(step, _)| match step {
+            crate::pipeline::ConditioningStep::SwathAlignment => "swath alignment",
+            crate::pipeline::ConditioningStep::Smoothing => "smoothing",
+        }).collect();
+        let cells = match condition_cpu {
+            Some(c) => row(condition_s, c, n),
+            None => format!("{condition_s:.2} | | | "),
+        };
+        println!("| {name} | {n} | survey conditioned ({}) | {cells} |", steps.join(", "));
+    }
     println!("| {name} | {n} | segmentation | {} |", stage(d.times.segment.as_secs_f64(), d.times.cpu.segment));
     println!("| {name} | {n} | PPF models | {} |", stage(d.times.models.as_secs_f64(), d.times.cpu.models));
     println!("| {name} | {n} | pose + type ({segments} segments; survey normals) | {} |", stage(d.times.pose.as_secs_f64(), d.times.cpu.pose));

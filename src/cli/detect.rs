@@ -70,6 +70,10 @@ pub struct DetectArgs {
     /// the soundings' beams) onto its neighbours and the UAV cloud before detection.
     #[arg(long)]
     pub no_swath_alignment: bool,
+    /// Keep the MBES soundings where they were measured: skip moving each onto the surface
+    /// its neighbours show (which takes out most of the range noise) before detection.
+    #[arg(long)]
+    pub no_smoothing: bool,
     /// Judge fitted blocks by the hand rules (free space, points inside, flatness, the
     /// network's block call) instead of the learned verifier.
     #[arg(long)]
@@ -149,12 +153,16 @@ pub fn run(args: DetectArgs) -> Result<()> {
     let (mut scene, _) = Scene::read(&inputs)?;
     // The labelled cloud holds the points as they were read, whatever alignment moves.
     let as_read: Vec<Vec<glam::Vec3>> = if args.labels.is_some() { scene.clouds.iter().map(|c| c.points.clone()).collect() } else { Vec::new() };
-    if !args.no_swath_alignment {
-        if let Some(r) = crate::cloud::swath::align_swaths(&mut scene, &crate::cloud::swath::SwathParams::default()) {
-            eprintln!("{} (--no-swath-alignment to keep them as measured)", r.summary());
-        }
-    }
     let read_s = started.elapsed().as_secs_f64();
+    let conditioning = crate::pipeline::Conditioning { align_swaths: !args.no_swath_alignment, smooth_soundings: !args.no_smoothing };
+    for (step, line) in crate::pipeline::condition_survey(&mut scene, conditioning) {
+        let off = match step {
+            crate::pipeline::ConditioningStep::SwathAlignment => "--no-swath-alignment to keep the lines as measured",
+            crate::pipeline::ConditioningStep::Smoothing => "--no-smoothing to keep the soundings as measured",
+        };
+        eprintln!("{line} ({off})");
+    }
+    let condition_s = started.elapsed().as_secs_f64() - read_s;
     let catalog = load_catalog(args.catalog.as_deref())?;
     let segmentation = segmentation(&args);
     let provenance = Provenance::of(&catalog, match &segmentation {
@@ -251,7 +259,7 @@ pub fn run(args: DetectArgs) -> Result<()> {
         println!("{}", screen.summary("--types or --all-types to choose"));
     }
     println!(
-        "time: read {read_s:.2} s, segment {:.2} s, PPF models {:.2} s, pose + type {:.2} s, refine {:.2} s{}, total {:.2} s",
+        "time: read {read_s:.2} s, survey conditioned {condition_s:.2} s, segment {:.2} s, PPF models {:.2} s, pose + type {:.2} s, refine {:.2} s{}, total {:.2} s",
         found.times.segment.as_secs_f64(),
         found.times.models.as_secs_f64(),
         found.times.pose.as_secs_f64(),
@@ -261,3 +269,4 @@ pub fn run(args: DetectArgs) -> Result<()> {
     );
     Ok(())
 }
+

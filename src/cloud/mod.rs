@@ -16,6 +16,7 @@ mod error;
 mod las;
 mod ply;
 mod xyz;
+pub mod smooth;
 pub mod swath;
 
 pub use density::{plan_density, PlanDensity};

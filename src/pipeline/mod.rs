@@ -205,6 +205,52 @@ pub fn survey_beams(scene: &Scene) -> Vec<Vec3> {
     scene.clouds.iter().flat_map(|c| (0..c.len()).map(move |i| c.beam(i).unwrap_or(Vec3::ZERO))).collect()
 }
 
+/// What is done to a survey before detection (both by default).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Conditioning {
+    /// Move each MBES survey line onto its neighbours and the UAV cloud ([`crate::cloud::swath`]).
+    pub align_swaths: bool,
+    /// Move each sounding onto its local surface ([`crate::cloud::smooth`]).
+    pub smooth_soundings: bool,
+}
+
+impl Default for Conditioning {
+    fn default() -> Self {
+        Conditioning { align_swaths: true, smooth_soundings: true }
+    }
+}
+
+/// Whether [`condition_survey`] has anything to do on `scene`.
+pub fn needs_conditioning(scene: &Scene) -> bool {
+    crate::cloud::swath::has_beams(scene) || crate::cloud::smooth::has_soundings(scene)
+}
+
+/// A step of [`condition_survey`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ConditioningStep {
+    /// [`Conditioning::align_swaths`].
+    SwathAlignment,
+    /// [`Conditioning::smooth_soundings`].
+    Smoothing,
+}
+
+/// Makes `scene` ready for detection ([`Conditioning`]), in place; each step that ran, with
+/// what it did in one line for people.
+pub fn condition_survey(scene: &mut Scene, conditioning: Conditioning) -> Vec<(ConditioningStep, String)> {
+    let mut said = Vec::new();
+    if conditioning.align_swaths {
+        if let Some(r) = crate::cloud::swath::align_swaths(scene, &crate::cloud::swath::SwathParams::default()) {
+            said.push((ConditioningStep::SwathAlignment, r.summary()));
+        }
+    }
+    if conditioning.smooth_soundings {
+        if let Some(r) = crate::cloud::smooth::smooth_soundings(scene, &crate::cloud::smooth::SmoothParams::default()) {
+            said.push((ConditioningStep::Smoothing, r.summary()));
+        }
+    }
+    said
+}
+
 /// The fitted blocks (and their figures) less the loose ones ([`loose::loose`], at
 /// [`refine::RefineParams::max_loose_rel`]), judged by their figures against the survey
 /// and the sensors of the points `labels` gives them.
