@@ -87,8 +87,9 @@ fn detect_without_types_screens_the_catalog_on_the_largest_segments() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let stdout = String::from_utf8_lossy(&out.stdout);
     // The sample holds TP4 and TP8 only; the catalog has seven types. Screening keeps the
-    // tetrapod sizes from one below the smallest voted and says what it left out.
-    assert!(stdout.contains("types screened on the") && stdout.contains("TP4, TP8") && stdout.contains("left out: TP25, DL5, DL10"), "{stdout}");
+    // tetrapod sizes from one below the smallest voted (a stray vote for a larger size keeps
+    // that too), leaves out the Dolos family and says so.
+    assert!(stdout.contains("types screened on the") && stdout.contains("TP4, TP8") && stdout.contains("left out:") && stdout.contains("DL5, DL10"), "{stdout}");
     let plan = blockscan::plan::read_plan(&plan_path).expect("plan");
     assert!(plan.blocks.len() >= 25, "{} blocks", plan.blocks.len());
     assert!(plan.blocks.iter().all(|b| b.type_name == "TP4" || b.type_name == "TP8"));
@@ -196,11 +197,16 @@ fn detect_runs_the_whole_job_on_the_sample() {
     plan.validate().expect("valid plan");
     assert!(!plan.blocks.is_empty());
     assert!(plan.blocks.iter().all(|b| b.fitness >= blockscan::pipeline::MIN_FITNESS && !b.scores.is_empty()));
-    let (labels, _) = blockscan::cloud::read_cloud(&labels_path, None).expect("labels");
+    let (labels, origin) = blockscan::cloud::read_cloud(&labels_path, None).expect("labels");
     let (uav, _) = blockscan::cloud::read_cloud(&root().join("assets/samples/sample_uav.ply"), None).expect("uav");
-    let (mbes, _) = blockscan::cloud::read_cloud(&root().join("assets/samples/sample_mbes.xyz"), None).expect("mbes");
+    let (mbes, _) = blockscan::cloud::read_cloud(&root().join("assets/samples/sample_mbes.xyz"), Some(origin)).expect("mbes");
     assert_eq!(labels.len(), uav.len() + mbes.len());
     assert_labels_name_blocks(&labels, &plan);
+    // The soundings were smoothed for detection, and the labelled cloud holds them as read.
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("smoothing:") && stderr.contains("--no-smoothing"), "{stderr}");
+    let off = labels.points[uav.len()..].iter().zip(&mbes.points).map(|(a, b)| a.distance(*b)).fold(0.0f32, f32::max);
+    assert!(off < 1e-3, "a labelled sounding lies {off} m from where it was read");
     // A model folder that does not exist is an error naming it.
     let out = blockscan()
         .current_dir(root())
