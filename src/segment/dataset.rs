@@ -48,10 +48,13 @@ impl LabelledScene {
     }
 }
 
-/// Reads a scene of a manifest.
+/// Reads a scene of a manifest, conditioned as `detect` conditions a survey
+/// ([`crate::pipeline::condition_survey`]: MBES lines aligned, soundings smoothed), so that
+/// the network learns from what it will be shown.
 pub fn read_scene(base: &Path, entry: &SceneEntry) -> Result<LabelledScene> {
     let inputs: Vec<Input> = entry.clouds.iter().map(|c| Input { path: base.join(c), sensor: None }).collect();
-    let (scene, _) = Scene::read(&inputs)?;
+    let (mut scene, _) = Scene::read(&inputs)?;
+    crate::pipeline::condition_survey(&mut scene, crate::pipeline::Conditioning::default());
     let plan = read_plan(&base.join(&entry.truth))?;
     let mut out = LabelledScene { points: Vec::new(), sensor: Vec::new(), instance: Vec::new(), centres: HashMap::new() };
     for cloud in &scene.clouds {
