@@ -338,6 +338,30 @@ mod tests {
     }
 
     #[test]
+    fn a_merged_cloud_is_smoothed_where_its_sensor_field_says_mbes() {
+        let flat = |_x: f32, _y: f32| 0.0;
+        let mut scene = soundings(flat, 0.03);
+        let cloud = &mut scene.clouds[0];
+        cloud.sensor = Sensor::Other;
+        // Rows below y = 1 m are soundings, the rest UAV.
+        let codes: Vec<i32> = cloud.points.iter().map(|p| if p.y < 1.0 { 1 } else { 0 }).collect();
+        cloud.fields.push(crate::cloud::Field { name: "sensor".into(), values: crate::cloud::FieldValues::Int(codes.clone()) });
+        let before = cloud.points.clone();
+        assert!(has_soundings(&scene));
+        let r = smooth_soundings(&mut scene, &SmoothParams::default()).expect("soundings to smooth");
+        assert_eq!(r.points, codes.iter().filter(|&&c| c == 1).count());
+        for ((p, q), c) in scene.clouds[0].points.iter().zip(&before).zip(&codes) {
+            if *c == 0 {
+                assert_eq!(p, q, "a UAV point moved");
+            }
+        }
+        // A scene of UAV points only has nothing to smooth.
+        let mut uav = soundings(flat, 0.03);
+        uav.clouds[0].sensor = Sensor::Uav;
+        assert!(!has_soundings(&uav) && smooth_soundings(&mut uav, &SmoothParams::default()).is_none());
+    }
+
+    #[test]
     fn the_result_does_not_depend_on_the_order_of_the_points() {
         let surface = |x: f32, y: f32| 0.1 * x + 0.05 * y * y;
         let mut a = soundings(surface, 0.03);
