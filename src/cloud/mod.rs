@@ -244,6 +244,15 @@ impl Cloud {
         self.fields.iter().find(|f| f.name == name)
     }
 
+    /// The sensor code ([`Sensor::code`]) of point `i`: its own `sensor` field where the
+    /// cloud has one (`None` where that value is missing or not finite), else the cloud's.
+    pub fn sensor_code(&self, i: usize) -> Option<i32> {
+        match self.field("sensor") {
+            Some(f) => f.values.get_f64(i).filter(|v| v.is_finite()).map(|v| v as i32),
+            None => Some(self.sensor.code()),
+        }
+    }
+
     /// The beam vector of point `i` ([`BEAM_FIELDS`]); `None` where the cloud has no such
     /// fields or the point's is zero or not finite.
     pub fn beam(&self, i: usize) -> Option<Vec3> {

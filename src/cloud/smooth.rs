@@ -82,10 +82,7 @@ impl SmoothReport {
 /// `sensor` field).
 pub fn has_soundings(scene: &Scene) -> bool {
     let mbes = Sensor::Mbes.code();
-    scene.clouds.iter().any(|c| match c.field("sensor") {
-        Some(f) => (0..c.len()).any(|i| f.values.get_f64(i).is_some_and(|v| v.is_finite() && v as i32 == mbes)),
-        None => c.sensor == Sensor::Mbes && !c.points.is_empty(),
-    })
+    scene.clouds.iter().any(|c| (0..c.len()).any(|i| c.sensor_code(i) == Some(mbes)))
 }
 
 /// Moves the scene's points of `params.sensors` onto their local surface ([module
@@ -93,13 +90,8 @@ pub fn has_soundings(scene: &Scene) -> bool {
 pub fn smooth_soundings(scene: &mut Scene, params: &SmoothParams) -> Option<SmoothReport> {
     let mut at: Vec<(usize, usize)> = Vec::new();
     for (c, cloud) in scene.clouds.iter().enumerate() {
-        let per_point = cloud.field("sensor");
         for i in 0..cloud.points.len() {
-            let code = match per_point.map(|f| f.values.get_f64(i)) {
-                Some(Some(v)) if v.is_finite() => v as i32,
-                Some(_) => continue,
-                None => cloud.sensor.code(),
-            };
+            let Some(code) = cloud.sensor_code(i) else { continue };
             if params.sensors.contains(&code) && cloud.points[i].is_finite() {
                 at.push((c, i));
             }

@@ -186,13 +186,8 @@ fn groups(scene: &Scene, params: &SwathParams) -> (Vec<Vec<At>>, Vec<At>) {
     let mut soundings: Vec<(At, (i32, i32))> = Vec::new();
     let cell = params.link_m.max(1e-3);
     for (c, cloud) in scene.clouds.iter().enumerate() {
-        let per_point = cloud.field("sensor");
         for (i, p) in cloud.points.iter().enumerate() {
-            let code = match per_point.map(|f| f.values.get_f64(i)) {
-                Some(Some(v)) if v.is_finite() => v as i32,
-                Some(_) => continue,
-                None => cloud.sensor.code(),
-            };
+            let Some(code) = cloud.sensor_code(i) else { continue };
             if code == Sensor::Uav.code() {
                 uav.push((c, i));
             } else if code == Sensor::Mbes.code() {
