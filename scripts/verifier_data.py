@@ -3,13 +3,17 @@
 # synth sets (types from each set's manifest, so that screening does not choose them) and writes one JSON
 # line per judged candidate: the set, scene, features and `correct` (within 0.1 H of a truth block's
 # position, H of that block's type).
-#   python3 scripts/verifier_data.py OUT.jsonl SET_DIR... [--bin BLOCKSCAN] [--work DIR]
+#   python3 scripts/verifier_data.py OUT.jsonl SET_DIR... [--bin BLOCKSCAN] [--work DIR] [--model MODEL_DIR]
+# (--model: the segmentation network `detect` runs, so that the verifier is fitted on that network's candidates.)
 import json, math, os, re, subprocess, sys, glob
 args = sys.argv[1:]
 binary = os.environ.get('BLOCKSCAN', 'target/release/blockscan')
 work = '/tmp/verifier_work'
 if '--bin' in args:
     i = args.index('--bin'); binary = args[i + 1]; del args[i:i + 2]
+model = []
+if '--model' in args:
+    i = args.index('--model'); model = ['--model', args[i + 1]]; del args[i:i + 2]
 if '--work' in args:
     i = args.index('--work'); work = args[i + 1]; del args[i:i + 2]
 out, sets = args[0], args[1:]
@@ -34,7 +38,7 @@ with open(out, 'a') as f:
             log = os.path.join(work, os.path.basename(s.rstrip('/')) + '_' + name + '.log')
             if not os.path.exists(log):
                 env = dict(os.environ, BLOCKSCAN_DEBUG_REFINE='1')
-                r = subprocess.run([binary, 'detect', cloud, '--out', log + '.plan.json', '--types', types], env=env, capture_output=True, text=True)
+                r = subprocess.run([binary, 'detect', cloud, '--out', log + '.plan.json', '--types', types] + model, env=env, capture_output=True, text=True)
                 open(log, 'w').write(r.stderr)
             # The debug positions are relative to the detected plan's origin.
             o = json.load(open(log + '.plan.json'))['origin']

@@ -27,9 +27,11 @@ of the new type). New blocks are dropped by physics (rapier) above the deepest s
 one at a time with a seeded random orientation, and kept when they come to rest inside
 the stretch, reach no deeper than --max-penetration-m into another block (mesh check), rest
 on two blocks or the ground, and help: with --fill packing (the default) they are centred
-in a part of the works (cells short by level whose window of one diameter holds less than
-75 % of the design packing) that together still lacks half a block or more; with --fill
-level they put at least 30 % of their volume where blocks are missing. Until nothing is
+within one cell of the works (cells short by level whose window of one diameter holds less
+than 75 % of the design packing), where the as-built surface lies below the design, in a
+section of --section-m (5 m) of chainage that as a whole still lacks half a block or more
+of the design packing; with --fill level they put at least 30 % of their volume where
+blocks are missing. Until nothing is
 short or --max-failed drops in a row were not kept.
 
 SUPPLEMENT.json is a blockscan-plan/1 plan of the new blocks only (status supplemental,
@@ -92,6 +94,13 @@ pub struct SupplementArgs {
     /// Stop after this many drops in a row that were not kept.
     #[arg(long, default_value_t = supplement::PlaceParams::default().max_failed)]
     pub max_failed: usize,
+    /// Give a cell up after this many drops aimed at it that were not kept.
+    #[arg(long, default_value_t = supplement::PlaceParams::default().tries_per_cell)]
+    pub tries_per_cell: usize,
+    /// With --fill packing: fill each section of this many metres of chainage until it
+    /// holds the design packing as a whole; 0: each connected part of the works on its own.
+    #[arg(long, default_value_t = supplement::BIN_M)]
+    pub section_m: f64,
 }
 
 /// Reads a plan, JSON or (by extension `.csv`) CSV.
@@ -117,10 +126,12 @@ pub fn run(args: SupplementArgs) -> Result<()> {
     params.cell_rel = args.cell_rel;
     params.tolerance_rel = args.tolerance_rel;
     params.fill = args.fill;
+    params.section_m = (args.section_m > 0.0).then_some(args.section_m);
     params.place.max_penetration_m = args.max_penetration_m;
     params.layer_thickness_m = args.layer_thickness_m;
     params.explained_m = args.explained_m;
     params.place.max_failed = args.max_failed;
+    params.place.tries_per_cell = args.tries_per_cell;
     let result = supplement::supplement(&as_built, &design, &catalog, scene.as_ref(), &params).map_err(|e| match e {
         SupplementError::UnknownType { .. } => anyhow!("--type {}: {e}", args.type_name),
         SupplementError::UnknownAsBuiltType { .. } | SupplementError::OutsideStretch { .. } => {
@@ -201,6 +212,15 @@ pub struct SupplementBench {
     /// Share of the block height a cell may lie below the design (as `supplement --tolerance-rel`).
     #[arg(long, default_value_t = 0.25)]
     pub tolerance_rel: f64,
+    /// Sections of chainage (m) each filled to the packing as a whole (as `supplement --section-m`).
+    #[arg(long, default_value_t = supplement::BIN_M)]
+    pub section_m: f64,
+    /// Drops aimed at one cell before it is given up (as `supplement --tries-per-cell`).
+    #[arg(long, default_value_t = supplement::PlaceParams::default().tries_per_cell)]
+    pub tries_per_cell: usize,
+    /// Drops in a row not kept before placement stops (as `supplement --max-failed`).
+    #[arg(long, default_value_t = supplement::PlaceParams::default().max_failed)]
+    pub max_failed: usize,
     /// Write the first scene's case here: `before.ply` (UAV cloud of the holed scene),
     /// `as_built.json`, `design.toml`, `supplement.json`, `after.json` (as-built +
     /// supplemental blocks), and the untouched scene's `untouched.json` (its truth plan) and
@@ -289,6 +309,9 @@ fn bench_scene(args: &SupplementBench, catalog: &crate::catalog::Catalog, seed: 
     let mut params = SupplementParams::new(args.type_name.clone(), seed.wrapping_add(args.drop_seed_offset));
     params.tolerance_rel = args.tolerance_rel;
     params.fill = args.fill;
+    params.section_m = (args.section_m > 0.0).then_some(args.section_m);
+    params.place.tries_per_cell = args.tries_per_cell;
+    params.place.max_failed = args.max_failed;
     // The untouched scene is measured by the same sensors when the holed one is.
     let survey_untouched = if args.clouds { Some(synth_case::survey_of(&scene, origin)) } else { None };
     let untouched = supplement::supplement(&truth, &design, catalog, survey_untouched.as_ref(), &params)?;

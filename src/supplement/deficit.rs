@@ -115,6 +115,25 @@ impl Grid {
         parts
     }
 
+    /// `mask` grown by one cell: true where a cell or one of its eight neighbours is.
+    pub fn dilated(&self, mask: &[bool]) -> Vec<bool> {
+        (0..self.len())
+            .map(|cell| {
+                let (ic, io) = ((cell / self.offsets) as i64, (cell % self.offsets) as i64);
+                (-1..=1).any(|dc| {
+                    (-1..=1).any(|dof| {
+                        let (nc, no) = (ic + dc, io + dof);
+                        nc >= 0
+                            && no >= 0
+                            && nc < self.chainages as i64
+                            && no < self.offsets as i64
+                            && mask.get(nc as usize * self.offsets + no as usize).copied().unwrap_or(false)
+                    })
+                })
+            })
+            .collect()
+    }
+
     /// (chainage, offset) of a cell's centre (m).
     pub fn centre(&self, cell: usize) -> (f64, f64) {
         let (ic, io) = (cell / self.offsets, cell % self.offsets);
@@ -299,6 +318,18 @@ mod tests {
         assert_eq!(parts, vec![vec![0, 5], vec![3], vec![11]]);
         assert!(g.components(&vec![false; g.len()]).is_empty());
         assert_eq!(g.components(&vec![true; g.len()]), vec![(0..g.len()).collect::<Vec<_>>()]);
+    }
+
+    #[test]
+    fn dilation_grows_a_mask_by_one_cell_each_way_within_the_grid() {
+        let g = Grid::over(&design(), 2.0); // 3 × 4 cells
+        let mut mask = vec![false; g.len()];
+        mask[0] = true; // the corner (0, 0)
+        let grown = g.dilated(&mask);
+        let on: Vec<usize> = (0..g.len()).filter(|&c| grown[c]).collect();
+        assert_eq!(on, vec![0, 1, 4, 5]);
+        assert_eq!(g.dilated(&vec![false; g.len()]), vec![false; g.len()]);
+        assert_eq!(g.dilated(&vec![true; g.len()]), vec![true; g.len()]);
     }
 
     #[test]

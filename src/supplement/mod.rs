@@ -14,7 +14,11 @@
 //!    catalog's for the new type); a window is short below `1 −`
 //!    [`SupplementParams::packing_tolerance`] of it. [`SupplementParams::fill`] says which
 //!    measure decides how many blocks go where: by default the packing, whose counts add up
-//!    (a hole of `n` blocks lacks `n` blocks), with the level where no packing is known.
+//!    (a hole of `n` blocks lacks `n` blocks), with the level where no packing is known. The
+//!    count is each section's of [`SupplementParams::section_m`] of chainage as a whole, so
+//!    that it does not depend on which cells the works take in. Cells where points no block
+//!    explains already reach the design surface count as holding the design packing: armour
+//!    on site but not in the plan needs no new blocks.
 //! 2. [`ground`]: the ground. With survey clouds, the points no posed as-built block explains
 //!    (farther than [`SupplementParams::explained_m`] from every block's surface): per column
 //!    their 90th-percentile height is the column's ground top, and their median per lattice
@@ -24,9 +28,10 @@
 //!    the under-layer the armour was designed to lie on.
 //! 3. [`place`]: new blocks dropped by rapier above the deepest short cell, one at a time,
 //!    kept when at rest, not interpenetrating, supported and helpful (by packing: centred in
-//!    a short window and no higher above the design surface than the as-built blocks'
-//!    centres, [`centre_ceiling_m`]); until every short cell or window is filled up to the
-//!    design or no drop helps. Only [`crate::synth::collider::block_collider`] (the convex
+//!    a section still lacking, within one cell of its works, in a cell with room, and no
+//!    higher above the design surface than the as-built blocks' centres, [`centre_ceiling_m`]);
+//!    until every section holds the design packing (or, by level, every short cell reaches the
+//!    design) or no drop helps. Only [`crate::synth::collider::block_collider`] (the convex
 //!    decomposition) and [`crate::synth::stack::random_rotation`] are shared with the
 //!    synthetic stacking, whose world is private to it; the material constants are the same.
 //! 4. The result: a `blockscan-plan/1` plan of the new blocks only (status `supplemental`,
@@ -83,6 +88,9 @@ pub struct SupplementParams {
     pub window_rel: f64,
     /// A window is short when it holds less than `1 −` this share of the design packing (0.25).
     pub packing_tolerance: f64,
+    /// Length of the sections of chainage (m) whose packing the fill brings to the target,
+    /// each counted over all its cells; `None`: each connected part of the works on its own.
+    pub section_m: Option<f64>,
     /// Physics and acceptance (seed, penetration, contacts, settling, stop rules).
     pub place: PlaceParams,
 }
@@ -112,6 +120,7 @@ impl SupplementParams {
             fill: Fill::Packing,
             window_rel: 1.0,
             packing_tolerance: 0.25,
+            section_m: Some(BIN_M),
             place: PlaceParams { seed, ..PlaceParams::default() },
         }
     }
@@ -135,6 +144,11 @@ impl SupplementParams {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!("{name} must be a positive number, not {v}"));
             }
+        }
+        if let Some(s) = self.section_m
+            && !(s.is_finite() && s > 0.0)
+        {
+            return Err(format!("section_m must be a positive number, not {s}"));
         }
         if let Some(t) = self.layer_thickness_m
             && !(t.is_finite() && t > 0.0)
@@ -328,6 +342,12 @@ pub fn supplement(
         let cells_measured = ground::apply_survey_ground(design, &grid, &points, &mut top, &mut surface);
         SurveyGround { points_near: looked_at, unexplained: points.len(), cells_measured }
     });
+    // Cells where points no block explains already reach the design surface hold armour
+    // that is on site but not in the plan (or structure that needs none): full by packing.
+    let ground_reaches: Vec<bool> = {
+        let ground_only = Deficit::of(&top, &grid, tolerance_m);
+        (0..grid.len()).map(|c| !ground_only.is_short(c)).collect()
+    };
     add_blocks(&mut top, design, &grid, catalog, &near);
     let before = Deficit::of(&top, &grid, tolerance_m).stats();
 
@@ -345,9 +365,14 @@ pub fn supplement(
             for b in &near {
                 packing.add(design, &grid, b.position, catalog.blocks[b.type_index].volume.cbrt().powi(2));
             }
+            packing.hold_target(&ground_reaches);
             let before = packing.stats(params.packing_tolerance);
             let ceiling = centre_ceiling_m(design, &near);
-            let (kept, report) = placer.fill_to_packing(&mut top, &mut packing, params.packing_tolerance, tolerance_m, ceiling);
+            let sections: Option<Vec<usize>> = params.section_m.map(|width| {
+                (0..grid.len()).map(|c| design.chainage_bin(grid.centre(c).0, width).unwrap_or(0)).collect()
+            });
+            let (kept, report) =
+                placer.fill_to_packing(&mut top, &mut packing, params.packing_tolerance, tolerance_m, ceiling, sections.as_deref());
             (kept, report, Some((before, packing.stats(params.packing_tolerance), ceiling)))
         }
         None => {

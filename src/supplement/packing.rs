@@ -82,6 +82,15 @@ impl Packing {
         Some(cell)
     }
 
+    /// Counts every cell where `full` is true as holding at least the target.
+    pub fn hold_target(&mut self, full: &[bool]) {
+        for (cell, _) in full.iter().enumerate().filter(|(_, f)| **f) {
+            if let (Some(held), Some(area)) = (self.dn2.get_mut(cell), self.surface_m2.get(cell)) {
+                *held = held.max(self.target * area);
+            }
+        }
+    }
+
     /// Σ Dn² the window of `cell` lacks to reach the target (m²; negative when it holds more).
     pub fn lacking_m2(&self, cell: usize) -> f64 {
         let (held, area) = self.window(cell);
@@ -155,6 +164,22 @@ mod tests {
         // Over several cells each block counts once, in the cell under its centre.
         let next = grid.cell_of(3.5, 2.5).expect("cell");
         assert!((p.lacking_over(&[cell, next]) - (2.0 * 1.25f64.sqrt() - 0.5)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn cells_held_by_points_count_as_full_but_keep_a_surplus() {
+        let d = design();
+        let grid = Grid::over(&d, 1.0);
+        let mut p = Packing::new(&d, &grid, 1.0, 0.0);
+        let (a, b) = (grid.cell_of(2.5, 2.5).expect("cell"), grid.cell_of(3.5, 2.5).expect("cell"));
+        let xy = d.world_xy(3.5, 2.5);
+        p.add(&d, &grid, DVec3::new(xy.x, xy.y, 3.0), 2.0);
+        let mut full = vec![false; grid.len()];
+        full[a] = true;
+        full[b] = true;
+        p.hold_target(&full);
+        assert!(p.lacking_m2(a).abs() < 1e-9, "an empty cell the points fill lacks nothing");
+        assert!((p.lacking_m2(b) - (1.25f64.sqrt() - 2.0)).abs() < 1e-9, "its blocks' surplus stays");
     }
 
     #[test]

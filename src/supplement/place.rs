@@ -6,8 +6,8 @@
 //! the colliders), rests on at least two blocks or the ground (contacts of rapier's narrow
 //! phase), and helps: filling to the level ([`Placer::fill`]), it makes up at least
 //! [`PlaceParams::min_help_rel`] of its own volume of the deficit; filling to the packing
-//! ([`Placer::fill_to_packing`]), it is centred in a part of the works that still lacks
-//! blocks and not on top of the layer. A kept block becomes fixed, so later drops cannot disturb what was checked.
+//! ([`Placer::fill_to_packing`]), it is centred near the works of a section of chainage
+//! that still lacks blocks and not on top of the layer. A kept block becomes fixed, so later drops cannot disturb what was checked.
 //!
 //! Physics runs in a local frame (`world − origin`, f32), as survey coordinates are too
 //! large for f32.
@@ -65,8 +65,8 @@ impl Default for PlaceParams {
             settle_speed: 0.05,
             settle_spin: 0.1,
             max_settle_time_s: 6.0,
-            max_failed: 12,
-            tries_per_cell: 3,
+            max_failed: 24,
+            tries_per_cell: 6,
             max_blocks: 1000,
             min_help_rel: 0.3,
         }
@@ -277,16 +277,19 @@ impl<'a> Placer<'a> {
         (kept, self.report)
     }
 
-    /// Drops blocks until every part of the works holds the target packing, or drops stop
-    /// helping. A cell whose window holds less than `1 − tolerance` of `packing`'s target,
-    /// and whose armour surface (`top`: the as-built blocks and the points no block explains)
-    /// lies more than `level_tolerance_m` below the design surface, joins the works: the level
-    /// says where there is room, the packing how many blocks it takes. Room is judged on the
-    /// as-built surface, before any new block. Each connected part of the works is filled
-    /// until its cells together lack less than half a new block. A drop is kept when, besides
-    /// landing well, its centre lies in a cell with room of a part still lacking, at most
-    /// `ceiling_m` above the design surface (a block standing higher is outside the layer).
-    /// `top` and `packing` count every kept block.
+    /// Drops blocks until the armour holds the target packing, or drops stop helping. A cell
+    /// whose window holds less than `1 − tolerance` of `packing`'s target, and whose armour
+    /// surface (`top`: the as-built blocks and the points no block explains) lies more than
+    /// `level_tolerance_m` below the design surface, joins the works: the level says where
+    /// there is room, the packing how many blocks it takes. Room is judged on the as-built
+    /// surface, before any new block. How many: with `sections` (the section of each cell),
+    /// each section is filled until all its cells together lack less than half a new block,
+    /// drops aim at its works and are kept in a cell with room within one cell of the works;
+    /// without, each connected part of the works is filled until its own cells lack less than
+    /// half a block, and drops are kept in its cells with room. Either way a drop is kept
+    /// only when, besides landing well, it stands at most `ceiling_m` above the design surface
+    /// (a block standing higher is outside the layer). `top` and `packing` count every kept
+    /// block.
     pub fn fill_to_packing(
         mut self,
         top: &mut Top,
@@ -294,6 +297,7 @@ impl<'a> Placer<'a> {
         tolerance: f64,
         level_tolerance_m: f64,
         ceiling_m: f64,
+        sections: Option<&[usize]>,
     ) -> (Vec<NewBlock>, PlaceReport) {
         let dn2 = self.types[self.new_type].volume.cbrt().powi(2);
         let mut kept = Vec::new();
@@ -311,7 +315,22 @@ impl<'a> Placer<'a> {
         // complete armour at a hole's rim count as much as the new ones, and the fill does not
         // chase the packing of the armour around the hole as every window filled to the target
         // would.
-        let parts = self.grid.components(&works);
+        //
+        // With `sections`, the count is each section's instead (every cell of it, works or
+        // not): a section is filled until it holds the target, drops aim at its works and are
+        // kept in a cell with room within one cell of them.
+        let (parts, accept) = match sections {
+            Some(section_of) => {
+                let n = section_of.iter().copied().max().map_or(0, |m| m + 1);
+                let mut parts = vec![Vec::new(); n];
+                for (c, &k) in section_of.iter().enumerate() {
+                    parts[k].push(c);
+                }
+                let near_works = self.grid.dilated(&works);
+                (parts, (0..self.grid.len()).map(|c| room[c] && near_works[c]).collect::<Vec<bool>>())
+            }
+            None => (self.grid.components(&works), works.clone()),
+        };
         let mut part_of = vec![None; self.grid.len()];
         for (k, part) in parts.iter().enumerate() {
             for &c in part {
@@ -320,8 +339,8 @@ impl<'a> Placer<'a> {
         }
         let stopped = loop {
             let lacking: Vec<bool> = parts.iter().map(|p| packing.lacking_over(p) >= 0.5 * dn2).collect();
-            let open = |cell: usize| room[cell] && part_of[cell].is_some_and(|k| lacking[k]);
-            let mut targets: Vec<usize> = (0..self.grid.len()).filter(|&c| open(c)).collect();
+            let open = |cell: usize| accept[cell] && room[cell] && part_of[cell].is_some_and(|k| lacking[k]);
+            let mut targets: Vec<usize> = (0..self.grid.len()).filter(|&c| works[c] && open(c)).collect();
             targets.sort_by(|&a, &b| packing.lacking_m2(b).total_cmp(&packing.lacking_m2(a)).then(a.cmp(&b)));
             let target = match self.next_drop(&targets, &failures, in_a_row, kept.len()) {
                 Ok(target) => target,
@@ -340,8 +359,11 @@ impl<'a> Placer<'a> {
         };
         self.report.stopped = stopped.to_string();
         self.report.cells_in_works = works.iter().filter(|&&w| w).count();
-        self.report.works_below_design =
-            parts.iter().filter(|p| packing.lacking_over(p) >= 0.5 * dn2).map(|p| p.len()).sum();
+        self.report.works_below_design = parts
+            .iter()
+            .filter(|p| packing.lacking_over(p) >= 0.5 * dn2)
+            .map(|p| p.iter().filter(|&&c| works[c]).count())
+            .sum();
         (kept, self.report)
     }
 
