@@ -177,6 +177,12 @@ fn blocks_taken_out_are_put_back_about_one_for_one() {
     }
     assert_eq!(filled.summary.count, nf);
     assert_eq!(filled.summary.per_5m.iter().map(|b| b.count).sum::<usize>(), nf);
+    // Each bin's packing with the new blocks, and what it still lacks.
+    for b in &filled.summary.per_5m {
+        let (p0, p1, lacking) = (b.packing_before.expect("packing"), b.packing_after.expect("packing"), b.still_lacking.expect("lacking"));
+        assert!(p1 >= p0 && lacking >= 0.0, "{b:?}");
+    }
+    assert!(filled.summary.per_5m.iter().any(|b| b.packing_after > b.packing_before), "no bin's packing rose");
     let mass = block_type().mass_t.expect("mass") * nf as f64;
     assert!((filled.summary.total_mass_t.expect("mass") - mass).abs() < 1e-9);
 

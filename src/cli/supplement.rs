@@ -35,9 +35,11 @@ blocks are missing. Until nothing is
 short or --max-failed drops in a row were not kept.
 
 SUPPLEMENT.json is a blockscan-plan/1 plan of the new blocks only (status supplemental,
-ids after the as-built's largest) with a `summary` object: count, total_mass_t, per_5m,
-deficit_before, remaining_deficit (cells_short, volume_m3 beyond the tolerance, max_m),
-cells_still_short and the placement figures.
+ids after the as-built's largest) with a `summary` object: count, total_mass_t, per_5m
+(new blocks per 5 m of chainage, with --fill packing also the packing before and after and
+the blocks still lacking there: what the physics could not place), deficit_before,
+remaining_deficit (cells_short, volume_m3 beyond the tolerance, max_m), cells_still_short
+and the placement figures.
 
 Example:
   blockscan supplement --plan as_built.json --design design.toml --type TP8 \\
@@ -152,7 +154,19 @@ fn print_summary(s: &supplement::Summary, seconds: f64, out: &Path) {
     println!("| new blocks ({}) | {} |", s.type_name, s.count);
     println!("| total mass | {mass} |");
     for b in &s.per_5m {
-        println!("| chainage {:.1}–{:.1} m | {} |", b.from_m, b.to_m, b.count);
+        match (b.packing_before, b.packing_after, b.still_lacking) {
+            (Some(p0), Some(p1), Some(lacking)) => println!(
+                "| chainage {:.1}–{:.1} m: new blocks (packing {p0:.2} → {p1:.2}{}) | {} |",
+                b.from_m,
+                b.to_m,
+                if lacking >= 0.5 { format!(", still {lacking:.0} short") } else { String::new() },
+                b.count
+            ),
+            _ => println!("| chainage {:.1}–{:.1} m | {} |", b.from_m, b.to_m, b.count),
+        }
+    }
+    if let Some(p) = &s.packing_before {
+        println!("| design packing | {:.2} |", p.target);
     }
     let (d0, d1) = (&s.deficit_before, &s.remaining_deficit);
     println!("| cells short (of {}), before → after | {} → {} |", d0.cells, d0.cells_short, d1.cells_short);
@@ -264,6 +278,11 @@ pub fn run_bench(args: SupplementBench) -> Result<()> {
     Ok(())
 }
 
+/// Blocks the supplement's bins still lack by packing, summed.
+fn still_lacking(s: &supplement::Summary) -> f64 {
+    s.per_5m.iter().filter_map(|b| b.still_lacking).sum()
+}
+
 /// One bench scene's figures.
 struct BenchScene {
     blocks: usize,
@@ -343,7 +362,7 @@ fn bench_scene(args: &SupplementBench, catalog: &crate::catalog::Catalog, seed: 
         .centre_ceiling_m
         .map(|c| (c * 100.0).round() / 100.0);
     let placement = format!(
-        "design offsets {:.2}–{:.2} m, packing {packing:.3}, centre ceiling {:?} m; over the hole {hole_untouched} → {hole_holed}; drops {} (kept {}, unsettled {}, lost {}, overlapping {}, unsupported {}, no help {}), {} steps; stopped: {}; cells short {} → {}",
+        "design offsets {:.2}–{:.2} m, packing {packing:.3}, centre ceiling {:?} m; over the hole {hole_untouched} → {hole_holed}; drops {} (kept {}, unsettled {}, lost {}, overlapping {}, unsupported {}, no help {}), {} steps; stopped: {}; cells short {} → {}; still lacking by packing: holed {:.1}, untouched {:.1} blocks",
         design.offset_range().0,
         design.offset_range().1,
         ceiling,
@@ -358,6 +377,8 @@ fn bench_scene(args: &SupplementBench, catalog: &crate::catalog::Catalog, seed: 
         p.stopped,
         filled.summary.deficit_before.cells_short,
         filled.summary.remaining_deficit.cells_short,
+        still_lacking(&filled.summary),
+        still_lacking(&untouched.summary),
     );
     if let (Some(dir), Some(holed)) = (keep_dir, &holed) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;

@@ -218,6 +218,17 @@ pub struct BinCount {
     pub to_m: f64,
     /// New blocks whose centre lies in the bin.
     pub count: usize,
+    /// The as-built armour's packing over the bin (blocks × Dn² per m² of design surface;
+    /// with `fill` = `packing`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub packing_before: Option<f64>,
+    /// The packing with the new blocks.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub packing_after: Option<f64>,
+    /// Blocks of the new type the bin still lacks to reach the design packing (0 when it
+    /// holds it): what the physics could not place.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub still_lacking: Option<f64>,
 }
 
 /// The `summary` object of a supplemental plan.
@@ -367,13 +378,14 @@ pub fn supplement(
             }
             packing.hold_target(&ground_reaches);
             let before = packing.stats(params.packing_tolerance);
+            let as_built_packing = packing.clone();
             let ceiling = centre_ceiling_m(design, &near);
             let sections: Option<Vec<usize>> = params.section_m.map(|width| {
                 (0..grid.len()).map(|c| design.chainage_bin(grid.centre(c).0, width).unwrap_or(0)).collect()
             });
             let (kept, report) =
                 placer.fill_to_packing(&mut top, &mut packing, params.packing_tolerance, tolerance_m, ceiling, sections.as_deref());
-            (kept, report, Some((before, packing.stats(params.packing_tolerance), ceiling)))
+            (kept, report, Some((before, packing.stats(params.packing_tolerance), ceiling, as_built_packing, packing)))
         }
         None => {
             let (kept, report) = placer.fill(&mut top, tolerance_m);
@@ -385,7 +397,23 @@ pub fn supplement(
     let first_id = as_built.blocks.iter().map(|b| b.id).max().unwrap_or(0) + 1;
     let mut plan = Plan::new(DVec3::from_array(as_built.origin), as_built.catalog.clone());
     let bins = design.chainage_bins(BIN_M);
-    let mut per_5m: Vec<BinCount> = bins.iter().map(|&(from_m, to_m)| BinCount { from_m, to_m, count: 0 }).collect();
+    let dn2 = t.volume.cbrt().powi(2);
+    let mut per_5m: Vec<BinCount> = bins
+        .iter()
+        .enumerate()
+        .map(|(i, &(from_m, to_m))| {
+            let cells: Vec<usize> = (0..grid.len()).filter(|&c| design.chainage_bin(grid.centre(c).0, BIN_M) == Some(i)).collect();
+            let figures = packing_figures.as_ref().map(|p| (p.3.packing_over(&cells), p.4.packing_over(&cells), p.4.lacking_over(&cells) / dn2));
+            BinCount {
+                from_m,
+                to_m,
+                count: 0,
+                packing_before: figures.map(|f| f.0),
+                packing_after: figures.map(|f| f.1),
+                still_lacking: figures.map(|f| f.2.max(0.0)),
+            }
+        })
+        .collect();
     for (k, b) in kept.iter().enumerate() {
         let mut block = Block::new(first_id + k as u32, t.name.clone(), b.position, DMat3::from_quat(b.rotation));
         block.status = Status::Supplemental;

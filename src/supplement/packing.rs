@@ -103,6 +103,16 @@ impl Packing {
         cells.iter().filter(|&&c| c < self.dn2.len()).map(|&c| self.target * self.surface_m2[c] - self.dn2[c]).sum()
     }
 
+    /// The packing of the cells `cells` together (Σ Dn² over their design-surface area;
+    /// 0 for none).
+    pub fn packing_over(&self, cells: &[usize]) -> f64 {
+        let (held, area) = cells
+            .iter()
+            .filter(|&&c| c < self.dn2.len())
+            .fold((0.0, 0.0), |(h, a), &c| (h + self.dn2[c], a + self.surface_m2[c]));
+        if area > 0.0 { held / area } else { 0.0 }
+    }
+
     /// The share of the target the window of `cell` holds.
     pub fn share(&self, cell: usize) -> f64 {
         let (held, area) = self.window(cell);
