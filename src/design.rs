@@ -315,8 +315,9 @@ impl Design {
         if !self.in_stretch(chainage) || !width_m.is_finite() || width_m <= 0.0 {
             return None;
         }
-        let bins = self.chainage_bins(width_m).len();
-        Some((((chainage - self.chainage.0) / width_m).floor().max(0.0) as usize).min(bins - 1))
+        let (a, b) = self.chainage;
+        let bins = (((b - a) / width_m) - 1e-9).ceil().max(1.0);
+        Some(((chainage - a) / width_m).floor().clamp(0.0, bins - 1.0) as usize)
     }
 }
 

@@ -183,6 +183,14 @@ fn blocks_taken_out_are_put_back_about_one_for_one() {
         assert!(p1 >= p0 && lacking >= 0.0, "{b:?}");
     }
     assert!(filled.summary.per_5m.iter().any(|b| b.packing_after > b.packing_before), "no bin's packing rose");
+    if filled.summary.placement.stopped == "filled" {
+        assert!(filled.summary.per_5m.iter().all(|b| b.still_lacking.is_some_and(|l| l < 0.5)), "filled, yet a bin lacks blocks");
+    }
+    // Each connected part of the works on its own (`section_m` None) still puts a hole back.
+    let mut by_parts = params(5);
+    by_parts.section_m = None;
+    let parts = supplement(&holed, &design, catalog(), None, &by_parts).expect("supplement by parts");
+    assert!(parts.summary.count * 2 >= REMOVED && parts.summary.count <= 2 * REMOVED, "{} new blocks by parts", parts.summary.count);
     let mass = block_type().mass_t.expect("mass") * nf as f64;
     assert!((filled.summary.total_mass_t.expect("mass") - mass).abs() < 1e-9);
 
@@ -305,6 +313,9 @@ fn cli_writes_a_plan_with_a_summary_and_names_bad_inputs() {
     let flat = write(dir.path(), "flat.toml", "format = \"blockscan-design/1\"\naxis = [[1.0, 2.0], [1.0, 2.0]]\nseaward = \"left\"\nprofile = [[0.0, 1.0], [1.0, 1.0]]\n");
     let (ok, _, stderr) = cli(&["supplement", "--plan", p, "--design", flat.to_str().expect("utf8"), "--type", TYPE, "--out", o]);
     assert!(!ok && stderr.contains("flat.toml: axis:"), "{stderr}");
+    // A negative section length is refused, not taken as 0 (each part of the works).
+    let (ok, _, stderr) = cli(&["supplement", "--plan", p, "--design", d, "--type", TYPE, "--section-m=-5", "--out", o]);
+    assert!(!ok && stderr.contains("section_m must be a positive number"), "{stderr}");
 }
 
 #[test]

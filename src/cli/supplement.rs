@@ -23,16 +23,19 @@ the profile's offsets; a cell is short when the highest point of the as-built bl
 the ground in it lies more than --tolerance-rel x the new type's height below the design
 surface. The ground is the survey points no as-built block explains (--clouds), else the
 design profile lowered by the layer thickness (--layer-thickness-m, default 2 x 1.04 x Dn
-of the new type). New blocks are dropped by physics (rapier) above the deepest short cell,
-one at a time with a seeded random orientation, and kept when they come to rest inside
-the stretch, reach no deeper than --max-penetration-m into another block (mesh check), rest
-on two blocks or the ground, and help: with --fill packing (the default) they are centred
+of the new type). New blocks are dropped by physics (rapier) one at a time with a seeded
+random orientation, above the works cell whose window lacks most packing (--fill packing,
+the default) or the deepest short cell (--fill level), and kept when they come to rest
+inside the stretch, reach no deeper than --max-penetration-m into another block (mesh
+check), rest on two blocks or the ground, and help: with --fill packing they are centred
 within one cell of the works (cells short by level whose window of one diameter holds less
 than 75 % of the design packing), where the as-built surface lies below the design, in a
-section of --section-m (5 m) of chainage that as a whole still lacks half a block or more
-of the design packing; with --fill level they put at least 30 % of their volume where
-blocks are missing. Until nothing is
-short or --max-failed drops in a row were not kept.
+section of --section-m (5 m; 0: each connected part of the works instead) of chainage that
+as a whole still lacks half a block or more of the design packing (cells where points no
+block explains stand within the tolerance of the design count as full); with --fill level
+they put at least 30 % of their volume where blocks are missing. Until every section holds
+the packing (by level: nothing is short), a cell has had --tries-per-cell drops, or
+--max-failed drops in a row were not kept.
 
 SUPPLEMENT.json is a blockscan-plan/1 plan of the new blocks only (status supplemental,
 ids after the as-built's largest) with a `summary` object: count, total_mass_t, per_5m
@@ -128,7 +131,7 @@ pub fn run(args: SupplementArgs) -> Result<()> {
     params.cell_rel = args.cell_rel;
     params.tolerance_rel = args.tolerance_rel;
     params.fill = args.fill;
-    params.section_m = (args.section_m > 0.0).then_some(args.section_m);
+    params.section_m = (args.section_m != 0.0).then_some(args.section_m);
     params.place.max_penetration_m = args.max_penetration_m;
     params.layer_thickness_m = args.layer_thickness_m;
     params.explained_m = args.explained_m;
@@ -328,7 +331,7 @@ fn bench_scene(args: &SupplementBench, catalog: &crate::catalog::Catalog, seed: 
     let mut params = SupplementParams::new(args.type_name.clone(), seed.wrapping_add(args.drop_seed_offset));
     params.tolerance_rel = args.tolerance_rel;
     params.fill = args.fill;
-    params.section_m = (args.section_m > 0.0).then_some(args.section_m);
+    params.section_m = (args.section_m != 0.0).then_some(args.section_m);
     params.place.tries_per_cell = args.tries_per_cell;
     params.place.max_failed = args.max_failed;
     // The untouched scene is measured by the same sensors when the holed one is.

@@ -2,7 +2,7 @@
 //! posed as-built block explains (when clouds are given), else the design profile lowered
 //! by the armour layer thickness (the under-layer the armour was designed to lie on).
 
-use super::deficit::{Grid, Top};
+use super::deficit::{Grid, Top, SUB};
 use crate::catalog::BlockType;
 use crate::cloud::Scene;
 use crate::design::Design;
@@ -192,8 +192,9 @@ pub fn unexplained_points(
 /// [`MIN_GROUND_POINTS`], the [`GROUND_TOP_QUANTILE`] of their heights above the design
 /// surface replaces the floor; per lattice node of `surface` with enough points within half a
 /// spacing, their median height replaces the fallback height. Call before blocks are added
-/// to `top`. Returns the grid cells with at least one measured column.
-pub fn apply_survey_ground(design: &Design, grid: &Grid, points: &[DVec3], top: &mut Top, surface: &mut GroundSurface) -> usize {
+/// to `top`. Returns the number of grid cells with at least one measured column, and which
+/// columns were measured.
+pub fn apply_survey_ground(design: &Design, grid: &Grid, points: &[DVec3], top: &mut Top, surface: &mut GroundSurface) -> (usize, Vec<bool>) {
     let mut per_column: Vec<Vec<f64>> = vec![Vec::new(); top.columns_m.len()];
     let mut per_node: Vec<Vec<f64>> = vec![Vec::new(); surface.z.len()];
     for p in points {
@@ -208,10 +209,12 @@ pub fn apply_survey_ground(design: &Design, grid: &Grid, points: &[DVec3], top: 
         }
     }
     let mut cells = vec![false; grid.len()];
+    let mut measured = vec![false; top.columns_m.len()];
     for (column, mut h) in per_column.into_iter().enumerate() {
         if h.len() >= MIN_GROUND_POINTS {
             top.columns_m[column] = quantile(&mut h, GROUND_TOP_QUANTILE);
             cells[top.cell_of_column(grid, column)] = true;
+            measured[column] = true;
         }
     }
     for (node, mut z) in per_node.into_iter().enumerate() {
@@ -220,7 +223,25 @@ pub fn apply_survey_ground(design: &Design, grid: &Grid, points: &[DVec3], top: 
             surface.measured_nodes += 1;
         }
     }
-    cells.iter().filter(|&&m| m).count()
+    (cells.iter().filter(|&&m| m).count(), measured)
+}
+
+/// Per cell of `grid`: whether the ground the survey measured (`measured` columns of `top`,
+/// before any block is added) covers at least half the cell and stands on average within
+/// `tolerance_m` of the design surface or above it: armour on site that no planned block
+/// explains, or structure.
+pub fn measured_ground_reaches(top: &Top, grid: &Grid, measured: &[bool], tolerance_m: f64) -> Vec<bool> {
+    let mut sum = vec![0.0; grid.len()];
+    let mut count = vec![0usize; grid.len()];
+    for (column, &m) in measured.iter().enumerate() {
+        if let (true, Some(&h)) = (m, top.columns_m.get(column)) {
+            let cell = top.cell_of_column(grid, column);
+            sum[cell] += h;
+            count[cell] += 1;
+        }
+    }
+    let columns = SUB * SUB;
+    (0..grid.len()).map(|c| 2 * count[c] >= columns && sum[c] / count[c] as f64 >= -tolerance_m).collect()
 }
 
 fn quantile(v: &mut [f64], q: f64) -> f64 {

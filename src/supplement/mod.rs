@@ -17,8 +17,8 @@
 //!    (a hole of `n` blocks lacks `n` blocks), with the level where no packing is known. The
 //!    count is each section's of [`SupplementParams::section_m`] of chainage as a whole, so
 //!    that it does not depend on which cells the works take in. Cells where points no block
-//!    explains already reach the design surface count as holding the design packing: armour
-//!    on site but not in the plan needs no new blocks.
+//!    explains stand within the level tolerance of the design surface count as holding the
+//!    design packing: armour on site but not in the plan needs no new blocks.
 //! 2. [`ground`]: the ground. With survey clouds, the points no posed as-built block explains
 //!    (farther than [`SupplementParams::explained_m`] from every block's surface): per column
 //!    their 90th-percentile height is the column's ground top, and their median per lattice
@@ -226,7 +226,8 @@ pub struct BinCount {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub packing_after: Option<f64>,
     /// Blocks of the new type the bin still lacks to reach the design packing (0 when it
-    /// holds it): what the physics could not place.
+    /// holds it; cells the survey shows full count as holding it): what the fill did not
+    /// place, for want of room or of drops that came to rest in the layer.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub still_lacking: Option<f64>,
 }
@@ -330,6 +331,7 @@ pub fn supplement(
     }
 
     let grid = Grid::over(design, params.cell_rel * t.diameter);
+    let dn2 = t.volume.cbrt().powi(2);
     let tolerance_m = params.tolerance_rel * t.height;
     let thickness = params.layer_thickness_m.unwrap_or(2.0 * LAYER_COEFFICIENT * t.volume.cbrt());
     let max_radius = catalog.blocks.iter().map(ground::bounding_radius).fold(0.0, f64::max);
@@ -348,17 +350,25 @@ pub fn supplement(
     let mut top = Top::new(&grid, -thickness);
     let spacing = (0.5 * grid.cell_chainage_m.min(grid.cell_offset_m)).max(0.05);
     let mut surface = ground::fallback_surface(design, &grid, thickness, spacing, margin);
+    if let Some(width) = params.section_m
+        && width < grid.cell_chainage_m
+    {
+        return Err(SupplementError::Params(format!(
+            "section_m ({width} m) must be at least one grid cell along the axis ({:.2} m)",
+            grid.cell_chainage_m
+        )));
+    }
+    let mut measured_columns = Vec::new();
     let survey_figures = survey.map(|scene| {
         let (points, looked_at) = ground::unexplained_points(scene, design, &grid, margin, &catalog.blocks, &near, params.explained_m);
-        let cells_measured = ground::apply_survey_ground(design, &grid, &points, &mut top, &mut surface);
+        let (cells_measured, measured) = ground::apply_survey_ground(design, &grid, &points, &mut top, &mut surface);
+        measured_columns = measured;
         SurveyGround { points_near: looked_at, unexplained: points.len(), cells_measured }
     });
-    // Cells where points no block explains already reach the design surface hold armour
-    // that is on site but not in the plan (or structure that needs none): full by packing.
-    let ground_reaches: Vec<bool> = {
-        let ground_only = Deficit::of(&top, &grid, tolerance_m);
-        (0..grid.len()).map(|c| !ground_only.is_short(c)).collect()
-    };
+    // Cells where points no block explains already stand within the level tolerance of the
+    // design surface hold armour that is on site but not in the plan (or structure that
+    // needs none): full by packing.
+    let ground_reaches = ground::measured_ground_reaches(&top, &grid, &measured_columns, tolerance_m);
     add_blocks(&mut top, design, &grid, catalog, &near);
     let before = Deficit::of(&top, &grid, tolerance_m).stats();
 
@@ -372,20 +382,26 @@ pub fn supplement(
     };
     let (kept, report, packing_figures) = match target {
         Some(target) => {
-            let mut packing = Packing::new(design, &grid, target, params.window_rel * t.diameter);
+            // The blocks' own packing (what the summary reports) and the one the fill works
+            // to, where cells the survey shows full count as holding the target.
+            let mut as_built_packing = Packing::new(design, &grid, target, params.window_rel * t.diameter);
             for b in &near {
-                packing.add(design, &grid, b.position, catalog.blocks[b.type_index].volume.cbrt().powi(2));
+                as_built_packing.add(design, &grid, b.position, catalog.blocks[b.type_index].volume.cbrt().powi(2));
             }
+            let before = as_built_packing.stats(params.packing_tolerance);
+            let mut packing = as_built_packing.clone();
             packing.hold_target(&ground_reaches);
-            let before = packing.stats(params.packing_tolerance);
-            let as_built_packing = packing.clone();
             let ceiling = centre_ceiling_m(design, &near);
             let sections: Option<Vec<usize>> = params.section_m.map(|width| {
                 (0..grid.len()).map(|c| design.chainage_bin(grid.centre(c).0, width).unwrap_or(0)).collect()
             });
             let (kept, report) =
                 placer.fill_to_packing(&mut top, &mut packing, params.packing_tolerance, tolerance_m, ceiling, sections.as_deref());
-            (kept, report, Some((before, packing.stats(params.packing_tolerance), ceiling, as_built_packing, packing)))
+            let mut with_new = as_built_packing.clone();
+            for b in &kept {
+                with_new.add(design, &grid, b.position, dn2);
+            }
+            (kept, report, Some((before, with_new.stats(params.packing_tolerance), ceiling, as_built_packing, with_new, packing)))
         }
         None => {
             let (kept, report) = placer.fill(&mut top, tolerance_m);
@@ -397,13 +413,17 @@ pub fn supplement(
     let first_id = as_built.blocks.iter().map(|b| b.id).max().unwrap_or(0) + 1;
     let mut plan = Plan::new(DVec3::from_array(as_built.origin), as_built.catalog.clone());
     let bins = design.chainage_bins(BIN_M);
-    let dn2 = t.volume.cbrt().powi(2);
+    // Blocks and packing are binned alike: by the bin of the cell under the block's centre.
+    let bin_of_cell: Vec<Option<usize>> = (0..grid.len()).map(|c| design.chainage_bin(grid.centre(c).0, BIN_M)).collect();
     let mut per_5m: Vec<BinCount> = bins
         .iter()
         .enumerate()
         .map(|(i, &(from_m, to_m))| {
-            let cells: Vec<usize> = (0..grid.len()).filter(|&c| design.chainage_bin(grid.centre(c).0, BIN_M) == Some(i)).collect();
-            let figures = packing_figures.as_ref().map(|p| (p.3.packing_over(&cells), p.4.packing_over(&cells), p.4.lacking_over(&cells) / dn2));
+            let cells: Vec<usize> = (0..grid.len()).filter(|&c| bin_of_cell[c] == Some(i)).collect();
+            let figures = packing_figures
+                .as_ref()
+                .filter(|_| !cells.is_empty())
+                .map(|p| (p.3.packing_over(&cells), p.4.packing_over(&cells), p.5.lacking_over(&cells) / dn2));
             BinCount {
                 from_m,
                 to_m,
@@ -418,8 +438,9 @@ pub fn supplement(
         let mut block = Block::new(first_id + k as u32, t.name.clone(), b.position, DMat3::from_quat(b.rotation));
         block.status = Status::Supplemental;
         plan.blocks.push(block);
-        let (c, _) = design.chainage_offset(b.position.truncate());
-        if let Some(i) = design.chainage_bin(c, BIN_M) {
+        let (c, o) = design.chainage_offset(b.position.truncate());
+        let bin = grid.cell_of(c, o).and_then(|cell| bin_of_cell[cell]).or_else(|| design.chainage_bin(c, BIN_M));
+        if let Some(i) = bin {
             per_5m[i].count += 1;
         }
     }

@@ -99,7 +99,7 @@ pub struct PlaceReport {
     /// Cells of the works still below the design surface at the end (to the packing: the
     /// cells of parts that still lack half a block or more).
     pub works_below_design: usize,
-    /// Why placement stopped: `filled`, `no drop helps`, `every short cell tried` or `block limit`.
+    /// Why placement stopped: `filled`, `no drop helps`, `every short cell tried`, `lacking sections have no works with room` or `block limit`.
     pub stopped: String,
 }
 
@@ -284,7 +284,8 @@ impl<'a> Placer<'a> {
     /// there is room, the packing how many blocks it takes. Room is judged on the as-built
     /// surface, before any new block. How many: with `sections` (the section of each cell),
     /// each section is filled until all its cells together lack less than half a new block,
-    /// drops aim at its works and are kept in a cell with room within one cell of the works;
+    /// drops aim at its works and are kept in a cell with room within one cell of the works
+    /// (`sections` must give one section per cell, else it is ignored);
     /// without, each connected part of the works is filled until its own cells lack less than
     /// half a block, and drops are kept in its cells with room. Either way a drop is kept
     /// only when, besides landing well, it stands at most `ceiling_m` above the design surface
@@ -319,6 +320,7 @@ impl<'a> Placer<'a> {
         // With `sections`, the count is each section's instead (every cell of it, works or
         // not): a section is filled until it holds the target, drops aim at its works and are
         // kept in a cell with room within one cell of them.
+        let sections = sections.filter(|s| s.len() == self.grid.len());
         let (parts, accept) = match sections {
             Some(section_of) => {
                 let n = section_of.iter().copied().max().map_or(0, |m| m + 1);
@@ -341,6 +343,9 @@ impl<'a> Placer<'a> {
             let lacking: Vec<bool> = parts.iter().map(|p| packing.lacking_over(p) >= 0.5 * dn2).collect();
             let open = |cell: usize| accept[cell] && room[cell] && part_of[cell].is_some_and(|k| lacking[k]);
             let mut targets: Vec<usize> = (0..self.grid.len()).filter(|&c| works[c] && open(c)).collect();
+            if targets.is_empty() && lacking.iter().any(|&l| l) {
+                break "lacking sections have no works with room";
+            }
             targets.sort_by(|&a, &b| packing.lacking_m2(b).total_cmp(&packing.lacking_m2(a)).then(a.cmp(&b)));
             let target = match self.next_drop(&targets, &failures, in_a_row, kept.len()) {
                 Ok(target) => target,
