@@ -575,6 +575,20 @@ fn blocks_of_another_plan_are_added_as_one_undoable_edit() {
     let ids: std::collections::HashSet<u32> = together.blocks.iter().map(|b| b.id).collect();
     assert_eq!(ids.len(), n + 2, "ids stay unique");
     assert_eq!(r["blocks"], n as u64, "undo takes the added blocks out again: {r}");
+
+    // A supplemental plan's summary: what is still missing is said in the log.
+    let mut json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&extra_path).unwrap()).unwrap();
+    json["summary"] = serde_json::json!({"type": "TP4", "count": 2, "per_5m": [
+        {"from_m": 0.0, "to_m": 5.0, "count": 2, "still_lacking": 0.2},
+        {"from_m": 5.0, "to_m": 7.5, "count": 0, "still_lacking": 3.4}]});
+    std::fs::write(&extra_path, json.to_string()).unwrap();
+    let script = format!(r#"[{{"action": "import_blocks", "path": {:?}}}]"#, extra_path.display().to_string());
+    let (errors, r) = headless(dir.path(), &script, &[]);
+    assert_eq!(errors, 0, "{r}");
+    let log: Vec<String> = r["log"].as_array().unwrap().iter().map(|l| l.as_str().unwrap().to_string()).collect();
+    assert!(log.iter().any(|l| l == "supplement: 2 new blocks of TP4"), "{log:?}");
+    assert!(log.iter().any(|l| l.contains("chainage 5.0–7.5 m still lacks 3 blocks")), "{log:?}");
+    assert!(!log.iter().any(|l| l.contains("chainage 0.0–5.0")), "{log:?}");
 }
 
 #[test]

@@ -324,9 +324,47 @@ pub fn open_design(path: PathBuf, r: &Reporter) -> Result<JobOutput, JobError> {
 /// Reads a plan whose blocks are to be added to the plan under review.
 pub fn open_imported_blocks(path: PathBuf, r: &Reporter) -> Result<JobOutput, JobError> {
     match open_plan(path, r)? {
-        JobOutput::Plan(plan, path) => Ok(JobOutput::ImportedBlocks(plan, path)),
+        JobOutput::Plan(plan, path) => {
+            for line in supplement_summary_lines(&path) {
+                r.log(line);
+            }
+            Ok(JobOutput::ImportedBlocks(plan, path))
+        }
         other => Ok(other),
     }
+}
+
+/// What the `summary` of a supplemental plan (`blockscan supplement`'s JSON) says is still
+/// missing: one line for the count and one per 5 m bin that still lacks blocks; nothing for a
+/// file without a summary (any other plan).
+fn supplement_summary_lines(path: &std::path::Path) -> Vec<String> {
+    let Some(summary) = std::fs::read_to_string(path)
+        .ok()
+        .and_then(|text| serde_json::from_str::<serde_json::Value>(&text).ok())
+        .and_then(|json| json.get("summary").cloned())
+    else {
+        return Vec::new();
+    };
+    let count = summary.get("count").and_then(|c| c.as_u64()).unwrap_or(0);
+    let type_name = summary.get("type").and_then(|t| t.as_str()).unwrap_or("?");
+    let mut lines = vec![format!("supplement: {count} new blocks of {type_name}")];
+    let bins = summary.get("per_5m").and_then(|b| b.as_array()).cloned().unwrap_or_default();
+    let lacking: Vec<String> = bins
+        .iter()
+        .filter_map(|b| {
+            let still = b.get("still_lacking")?.as_f64()?;
+            (still >= 0.5).then(|| {
+                let from = b.get("from_m").and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
+                let to = b.get("to_m").and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
+                format!("supplement: chainage {from:.1}–{to:.1} m still lacks {still:.0} blocks of the design packing (no room or no drop came to rest there)")
+            })
+        })
+        .collect();
+    if lacking.is_empty() && bins.iter().any(|b| b.get("still_lacking").is_some()) {
+        lines.push("supplement: every 5 m of chainage holds the design packing".into());
+    }
+    lines.extend(lacking);
+    lines
 }
 
 /// Reads a plan, JSON or CSV by extension (the "open plan" job).
