@@ -388,7 +388,6 @@ pub fn supplement(
             for b in &near {
                 as_built_packing.add(design, &grid, b.position, catalog.blocks[b.type_index].volume.cbrt().powi(2));
             }
-            let before = as_built_packing.stats(params.packing_tolerance);
             let mut packing = as_built_packing.clone();
             packing.hold_target(&ground_reaches);
             let ceiling = centre_ceiling_m(design, &near);
@@ -401,7 +400,7 @@ pub fn supplement(
             for b in &kept {
                 with_new.add(design, &grid, b.position, dn2);
             }
-            (kept, report, Some((before, with_new.stats(params.packing_tolerance), ceiling, as_built_packing, with_new, packing)))
+            (kept, report, Some(PackingFigures { as_built: as_built_packing, with_new, filled_to: packing, ceiling }))
         }
         None => {
             let (kept, report) = placer.fill(&mut top, tolerance_m);
@@ -423,7 +422,7 @@ pub fn supplement(
             let figures = packing_figures
                 .as_ref()
                 .filter(|_| !cells.is_empty())
-                .map(|p| (p.3.packing_over(&cells), p.4.packing_over(&cells), p.5.lacking_over(&cells) / dn2));
+                .map(|p| (p.as_built.packing_over(&cells), p.with_new.packing_over(&cells), p.filled_to.lacking_over(&cells) / dn2));
             BinCount {
                 from_m,
                 to_m,
@@ -458,14 +457,23 @@ pub fn supplement(
         deficit_before: before,
         remaining_deficit: after.stats(),
         fill: if packing_figures.is_some() { "packing" } else { "level" }.into(),
-        packing_before: packing_figures.as_ref().map(|p| p.0.clone()),
-        packing_after: packing_figures.as_ref().map(|p| p.1.clone()),
-        centre_ceiling_m: packing_figures.map(|p| p.2),
+        packing_before: packing_figures.as_ref().map(|p| p.as_built.stats(params.packing_tolerance)),
+        packing_after: packing_figures.as_ref().map(|p| p.with_new.stats(params.packing_tolerance)),
+        centre_ceiling_m: packing_figures.map(|p| p.ceiling),
         cells_still_short: after.short_cells().into_iter().map(|c| grid.centre(c)).collect(),
         placement: report,
         seed: params.place.seed,
     };
     Ok(Supplement { plan, summary, blocks: kept })
+}
+
+/// The packings of a fill by packing: the as-built blocks', with the new blocks, and the one
+/// the fill worked to (cells the survey shows full held at the target); and the centre ceiling (m).
+struct PackingFigures {
+    as_built: Packing,
+    with_new: Packing,
+    filled_to: Packing,
+    ceiling: f64,
 }
 
 /// How high above the design surface (m) a new block's centre may stand: as high as the
