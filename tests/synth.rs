@@ -252,3 +252,25 @@ fn a_varied_world_is_seeded_and_shows_its_variety() {
     let ground = a.points.iter().filter(|p| p.instance < 1).count();
     assert!(ground * 3 > a.points.len(), "bed shows between the blocks: {ground} of {}", a.points.len());
 }
+
+#[test]
+fn every_cast_shape_gets_a_collider() {
+    // Two Dolos as cast in the dev family's scenes 1 and 2 of `--seed 4955`: parry's V-HACD
+    // panics at its default resolution on one of them; stacking must still get colliders.
+    use blockscan::catalog::BlockType;
+    use blockscan::synth::collider::{block_collider, part_count};
+    use blockscan::synth::{SensorProfile, Variety, casting};
+    let cat = catalog();
+    let variety = Variety::read(Path::new("scripts/families/dev.toml")).expect("dev families");
+    let types = [cat.get("DL5").expect("DL5"), cat.get("DL10").expect("DL10")];
+    for index in [1, 2] {
+        let seed = blockscan::cli::synth::scene_seed(4955, index);
+        let draw = variety.draw(seed, types.len(), &mut SensorProfile::default()).expect("draw");
+        for (i, t) in types.iter().enumerate() {
+            let mesh = casting::mould(t, &draw.proportions[i], draw.wear_h[i] * t.height);
+            let cast = BlockType::from_mesh(&t.name, &t.family, t.mass_t, mesh, Some(t.symmetry.clone()));
+            let shape = block_collider(&cast);
+            assert!(part_count(&shape) >= 2, "{} of scene {index}: one convex part only", t.name);
+        }
+    }
+}

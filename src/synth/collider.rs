@@ -29,9 +29,49 @@ pub fn block_collider(block: &BlockType) -> SharedShape {
     cell.get_or_init(|| decompose(block)).clone()
 }
 
+/// Voxel resolutions tried in turn: parry's V-HACD panics on some meshes ("exiting an
+/// unfinished work" in its convex hull of a degenerate voxel cluster), and another
+/// resolution gives other clusters.
+const RESOLUTIONS: [u32; 4] = [64, 56, 72, 48];
+
 fn decompose(block: &BlockType) -> SharedShape {
     let vertices: Vec<Vector> = block.mesh.vertices.clone();
-    SharedShape::convex_decomposition_with_params(&vertices, &block.mesh.triangles, &decomposition_params())
+    for resolution in RESOLUTIONS {
+        let params = VHACDParameters { resolution, ..decomposition_params() };
+        if let Some(shape) = without_panic_message(|| {
+            SharedShape::convex_decomposition_with_params(&vertices, &block.mesh.triangles, &params)
+        }) {
+            return shape;
+        }
+    }
+    // Every decomposition failed: one convex hull (legs cannot interlock, blocks still
+    // cannot pass through each other), and for a mesh without volume its bounding ball.
+    if let Some(hull) = without_panic_message(|| SharedShape::convex_hull(&vertices)).flatten() {
+        return hull;
+    }
+    SharedShape::ball((block.height as f32 * 0.5).max(1e-3))
+}
+
+thread_local! {
+    static QUIET: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `f`, turning a panic inside it into `None` without the panic message on stderr
+/// (other threads' panics print as before).
+fn without_panic_message<T>(f: impl FnOnce() -> T) -> Option<T> {
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !QUIET.with(|q| q.get()) {
+                previous(info);
+            }
+        }));
+    });
+    QUIET.with(|q| q.set(true));
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    QUIET.with(|q| q.set(false));
+    result.ok()
 }
 
 /// Number of convex parts in a compound collider (1 for a single convex shape).
