@@ -3,7 +3,7 @@
 //! lies on, and drops a fit sunk into the ground.
 
 use blockscan::catalog::Catalog;
-use blockscan::pipeline::refine::{Fitted, RETYPE_INSIDE_PENALTY, RefineParams, Survey, flatness_scale, half_turns, mutual_penetration, refine, refine_around_settled};
+use blockscan::pipeline::refine::{Fitted, RETYPE_INSIDE_PENALTY, RefineParams, Survey, choose_segment_pose, flatness_scale, half_turns, mutual_penetration, refine, refine_around_settled};
 use blockscan::pose::simulate::{Placed, SensorSim, random_rotation, simulate};
 use blockscan::pose::model::Side;
 use blockscan::pose::score::Scores;
@@ -172,6 +172,33 @@ fn the_survey_picks_among_a_balls_alternatives() {
     // Offered only the wrong pose, refinement keeps what it can explain: block 0 alone.
     let (alone, _) = refine(&survey, &models, blocks, &segments, &foreground, &RefineParams::default(), &wrong_only);
     assert_eq!(alone.len(), 1, "wrong poses were kept: {:?}", alone.iter().map(|f| f.fit.winner().position).collect::<Vec<_>>());
+}
+
+#[test]
+fn the_survey_picks_among_a_segments_poses() {
+    let (model, points, truth, placed, _) = four_in_a_row();
+    let models = [&model];
+    let sensor = vec![0; points.len()];
+    let survey = Survey::new(&points, &sensor).unwrap();
+    let foreground = vec![true; points.len()];
+    let first: Vec<Vec3> = points.iter().zip(&truth).filter(|(_, t)| **t == 0).map(|(p, _)| *p).collect();
+    let right = Fitted { id: 1, model: 0, fit: fit_segment(&first, None, &models, &FitParams::default(), 1).unwrap() };
+    assert!(right.fit.winner().position.distance(placed[0]) < 0.05, "the segment's own fit is off");
+    // A pose turned a quarter about the vertical through the centre: it explains a few of
+    // the points, as the pose from part of a block does.
+    let mut turned = right.clone();
+    let w = turned.fit.best;
+    let about = turned.fit.fits[w].position;
+    turned.fit.fits[w].rotation = DMat3::from_rotation_z(std::f64::consts::FRAC_PI_2) * turned.fit.fits[w].rotation;
+    turned.fit.fits[w].position = about;
+    let p = RefineParams::default();
+    let chosen = choose_segment_pose(&survey, &models, vec![turned.clone(), right.clone()], &foreground, &p).unwrap();
+    assert!(chosen.fit.winner().position.distance(placed[0]) < 0.05 && chosen.fit.winner().rotation.abs_diff_eq(right.fit.winner().rotation, 1e-9), "the turned pose was kept");
+    // A pose off in empty air explains nothing: the fit's own choice stays.
+    let mut away = right.clone();
+    away.fit.fits[w].position.z += 10.0;
+    let kept = choose_segment_pose(&survey, &models, vec![right.clone(), away], &foreground, &p).unwrap();
+    assert!(kept.fit.winner().position.distance(placed[0]) < 0.05);
 }
 
 /// A block seen by only about a hundred points (a sparse MBES swath) and found by no

@@ -78,6 +78,10 @@ pub struct DetectArgs {
     /// network's block call) instead of the learned verifier.
     #[arg(long)]
     pub hand_rules: bool,
+    /// Poses of its type, beyond the fit's own, that each segment's fit offers refinement,
+    /// which picks the one the survey around supports best (0: the fit's own only).
+    #[arg(long, default_value_t = crate::pipeline::refine::SEGMENT_ALTERNATIVES)]
+    pub segment_alternatives: usize,
     /// PPF model cache folder (default: the user cache).
     #[arg(long)]
     pub cache: Option<PathBuf>,
@@ -176,7 +180,7 @@ pub fn run(args: DetectArgs) -> Result<()> {
         model_cache: args.cache.clone().unwrap_or_else(default_cache_dir),
         seed: args.seed,
         min_points: 50,
-        refine: if args.no_refine { None } else { Some(RefineParams { verify: !args.hand_rules, ..RefineParams::default() }) },
+        refine: if args.no_refine { None } else { Some(RefineParams { verify: !args.hand_rules, segment_alternatives: args.segment_alternatives, ..RefineParams::default() }) },
         clustering: args.clustering,
         runs: usize::from(args.runs),
     };

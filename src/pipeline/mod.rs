@@ -317,6 +317,43 @@ pub const BALL_ALTERNATIVES: usize = 4;
 /// beams 8 lost precision, 94.1 / 84.8 → 92.2 / 84.3).
 pub const BALL_ALTERNATIVES_WITH_BEAMS: usize = 6;
 
+/// Each fitted segment's block, posed as the survey picks among the fit's own pose and
+/// [`refine::RefineParams::segment_alternatives`] more of its type
+/// ([`refine::choose_segment_pose`]); blocks in `settled` and blocks without their segment
+/// in `segments` stay as they are. Seeded as [`fit_all`] is.
+#[allow(clippy::too_many_arguments)]
+fn offer_segment_poses(
+    survey: &refine::Survey,
+    candidates: &[&crate::pose::PoseModel],
+    fitted: Vec<refine::Fitted>,
+    segments: &[Segment],
+    settled: &std::collections::HashSet<i32>,
+    foreground: &[bool],
+    params: &refine::RefineParams,
+    fit_options: &FitOptions,
+) -> Vec<refine::Fitted> {
+    use rayon::prelude::*;
+    let calibrated = refine::calibrate(survey, candidates, &fitted, params);
+    let by_id: std::collections::HashMap<i32, &Segment> = segments.iter().map(|s| (s.id, s)).collect();
+    fitted
+        .into_par_iter()
+        .map(|f| {
+            let (Some(seg), Some(model)) = (by_id.get(&f.id).filter(|_| !settled.contains(&f.id)), candidates.get(f.model)) else { return f };
+            let fp = fit_options.params_for(seg.sensor);
+            let seed = fit_options.seed ^ (seg.id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            let Ok(poses) = crate::pose::fit_segment_alternatives(&seg.points, seg.normals.as_deref(), &[*model], &fp, seed, params.segment_alternatives) else { return f };
+            let mut offered = vec![f.clone()];
+            for pose in poses {
+                let mut g = f.clone();
+                let winner = g.fit.best;
+                g.fit.fits[winner] = pose.winner().clone();
+                offered.push(g);
+            }
+            refine::choose_segment_pose(survey, candidates, offered, foreground, &calibrated).unwrap_or(f)
+        })
+        .collect()
+}
+
 /// Mixed into the seed of refinement's second segmentation.
 #[cfg(feature = "learn")]
 const RESEGMENT_SEED: u64 = 0x5EED;
@@ -512,6 +549,16 @@ pub fn detect(
         }
         if cancel.load(Ordering::Relaxed) {
             bail!("cancelled");
+        }
+        if let (Some(params), Some(survey)) = (&refine_params, &survey)
+            && params.segment_alternatives > 0
+        {
+            let t = Instant::now();
+            let c = cpu_now();
+            let foreground = foreground.clone().unwrap_or_else(|| labels.iter().map(|&l| l >= 0).collect());
+            fitted = offer_segment_poses(survey, &candidates, fitted, to_fit, &settled_ids, &foreground, params, &fit_options);
+            pose_time += t.elapsed();
+            cpu.pose += cpu_now() - c;
         }
 
         let t = Instant::now();

@@ -40,6 +40,23 @@ pub struct FitOptions {
     pub references: Option<usize>,
 }
 
+impl FitOptions {
+    /// The fit parameters of a segment of this sensor under these options.
+    pub fn params_for(&self, sensor: Sensor) -> FitParams {
+        let mut params = FitParams::for_sensor(sensor);
+        params.min_points = self.min_points;
+        params.model = self.model;
+        if let Some(r) = self.references {
+            params.max_references = r.max(1);
+            params.min_references = params.min_references.min(params.max_references);
+        }
+        if let Some(n) = self.noise {
+            params.noise_m = n;
+        }
+        params
+    }
+}
+
 /// The default model cache folder.
 pub fn default_cache_dir() -> PathBuf {
     if let Some(x) = std::env::var_os("XDG_CACHE_HOME").filter(|s| !s.is_empty()) {
@@ -94,16 +111,7 @@ pub fn fit_all(segments: &[Segment], candidates: &[&PoseModel], args: &FitOption
     let fits: Vec<_> = segments
         .par_iter()
         .map(|seg| {
-            let mut params = FitParams::for_sensor(seg.sensor);
-            params.min_points = args.min_points;
-            params.model = args.model;
-            if let Some(r) = args.references {
-                params.max_references = r.max(1);
-                params.min_references = params.min_references.min(params.max_references);
-            }
-            if let Some(n) = args.noise {
-                params.noise_m = n;
-            }
+            let params = args.params_for(seg.sensor);
             // Each segment's seed depends on its id only: the plan does not depend on the
             // scheduling or on which other segments exist.
             let seed = args.seed ^ (seg.id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);

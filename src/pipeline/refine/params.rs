@@ -97,7 +97,14 @@ pub struct RefineParams {
     /// Step 2 accepts a block by the learned verifier ([`Verifier`](super::Verifier)) instead
     /// of the rules on free space, points inside, flatness and the segmentation's block call.
     pub verify: bool,
+    /// Poses of the fitted type, beyond the fit's own, that each segment's fit offers;
+    /// the survey picks among them before any block is accepted
+    /// ([`choose_segment_pose`](super::choose_segment_pose)). 0: the fit's own only.
+    pub segment_alternatives: usize,
 }
+
+/// Default of [`RefineParams::segment_alternatives`].
+pub const SEGMENT_ALTERNATIVES: usize = 4;
 
 /// Step of marching a beam through a block, × the block's diameter (the cell of its
 /// surface grid).
@@ -126,7 +133,7 @@ impl RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, retype_about_seen: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, rehypothesise_bigger: true, max_free_space: 0.1, min_thickness_rel: 0.02, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5, max_penetration: 0.1, penetration_depth_rel: 0.04, beam_start_tolerances: 2.0, resegment_round: Some(1), max_loose_rel: 2.0, flatness_by_family: true, untangle: true, verify: true }
+        RefineParams { uav_tolerance_m: 0.05, mbes_tolerance_m: 0.1, duplicate_share: 0.5, min_points: 60, max_inside_share: 0.05, leftover_rounds: 4, min_ball_points: 80, min_piece_points: 15, leftover_seeds: LeftoverSeeds::Components, component_link_m: 0.3, retype: true, retype_about_seen: true, rehypothesise: true, rehypothesise_unexplained: 0.1, rehypothesise_mbes: true, rehypothesise_bigger: true, max_free_space: 0.1, min_thickness_rel: 0.02, ground_thickness_rel: 0.05, ground_foreground_share: 0.8, free_space_margin_m: 0.1, free_space_margin_mbes_m: f32::INFINITY, min_foreground_share: 0.5, max_penetration: 0.1, penetration_depth_rel: 0.04, beam_start_tolerances: 2.0, resegment_round: Some(1), max_loose_rel: 2.0, flatness_by_family: true, untangle: true, verify: true, segment_alternatives: SEGMENT_ALTERNATIVES }
     }
 }
 
