@@ -186,11 +186,10 @@ fn the_survey_picks_among_a_segments_poses() {
     assert!(right.fit.winner().position.distance(placed[0]) < 0.05, "the segment's own fit is off");
     // A pose turned a quarter about the vertical through the centre: it explains a few of
     // the points, as the pose from part of a block does.
+    // It is offered as the fit's own choice, the right pose as an alternative.
     let mut turned = right.clone();
     let w = turned.fit.best;
-    let about = turned.fit.fits[w].position;
     turned.fit.fits[w].rotation = DMat3::from_rotation_z(std::f64::consts::FRAC_PI_2) * turned.fit.fits[w].rotation;
-    turned.fit.fits[w].position = about;
     let p = RefineParams::default();
     let chosen = choose_segment_pose(&survey, &models, vec![turned.clone(), right.clone()], &foreground, &p).unwrap();
     assert!(chosen.fit.winner().position.distance(placed[0]) < 0.05 && chosen.fit.winner().rotation.abs_diff_eq(right.fit.winner().rotation, 1e-9), "the turned pose was kept");

@@ -78,8 +78,9 @@ pub struct DetectArgs {
     /// network's block call) instead of the learned verifier.
     #[arg(long)]
     pub hand_rules: bool,
-    /// Poses of its type, beyond the fit's own, that each segment's fit offers refinement,
-    /// which picks the one the survey around supports best (0: the fit's own only).
+    /// How many of its type's best poses each segment's fit offers beside its own (the
+    /// first is usually its own again); refinement picks the one the survey around supports
+    /// best (0: the fit's own only).
     #[arg(long, default_value_t = crate::pipeline::refine::SEGMENT_ALTERNATIVES)]
     pub segment_alternatives: usize,
     /// PPF model cache folder (default: the user cache).

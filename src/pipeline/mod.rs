@@ -318,7 +318,8 @@ pub const BALL_ALTERNATIVES: usize = 4;
 pub const BALL_ALTERNATIVES_WITH_BEAMS: usize = 6;
 
 /// Each fitted segment's block, posed as the survey picks among the fit's own pose and
-/// [`refine::RefineParams::segment_alternatives`] more of its type
+/// its type's [`refine::RefineParams::segment_alternatives`] best poses (the first is
+/// usually the fit's own again; implausible ones are not offered)
 /// ([`refine::choose_segment_pose`]); blocks in `settled` and blocks without their segment
 /// in `segments` stay as they are. Seeded as [`fit_all`] is.
 #[allow(clippy::too_many_arguments)]
@@ -331,6 +332,7 @@ fn offer_segment_poses(
     foreground: &[bool],
     params: &refine::RefineParams,
     fit_options: &FitOptions,
+    catalog: &Catalog,
 ) -> Vec<refine::Fitted> {
     use rayon::prelude::*;
     let calibrated = refine::calibrate(survey, candidates, &fitted, params);
@@ -343,10 +345,11 @@ fn offer_segment_poses(
             let seed = fit_options.seed ^ (seg.id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
             let Ok(poses) = crate::pose::fit_segment_alternatives(&seg.points, seg.normals.as_deref(), &[*model], &fp, seed, params.segment_alternatives) else { return f };
             let mut offered = vec![f.clone()];
-            for pose in poses {
+            for pose in poses.iter().filter(|pose| plausible(pose, &seg.points, catalog).is_ok()) {
                 let mut g = f.clone();
                 let winner = g.fit.best;
-                g.fit.fits[winner] = pose.winner().clone();
+                let Some(slot) = g.fit.fits.get_mut(winner) else { continue };
+                *slot = pose.winner().clone();
                 offered.push(g);
             }
             refine::choose_segment_pose(survey, candidates, offered, foreground, &calibrated).unwrap_or(f)
@@ -556,7 +559,7 @@ pub fn detect(
             let t = Instant::now();
             let c = cpu_now();
             let foreground = foreground.clone().unwrap_or_else(|| labels.iter().map(|&l| l >= 0).collect());
-            fitted = offer_segment_poses(survey, &candidates, fitted, to_fit, &settled_ids, &foreground, params, &fit_options);
+            fitted = offer_segment_poses(survey, &candidates, fitted, to_fit, &settled_ids, &foreground, params, &fit_options, catalog);
             pose_time += t.elapsed();
             cpu.pose += cpu_now() - c;
         }

@@ -49,7 +49,8 @@ fn decompose(block: &BlockType) -> SharedShape {
     if let Some(hull) = without_panic_message(|| SharedShape::convex_hull(&vertices)).flatten() {
         return hull;
     }
-    SharedShape::ball((block.height as f32 * 0.5).max(1e-3))
+    let radius = vertices.iter().map(|v| v.length()).fold(0.0f32, f32::max);
+    SharedShape::ball(radius.max(1e-3))
 }
 
 thread_local! {
@@ -68,9 +69,9 @@ fn without_panic_message<T>(f: impl FnOnce() -> T) -> Option<T> {
             }
         }));
     });
-    QUIET.with(|q| q.set(true));
+    let outer = QUIET.with(|q| q.replace(true));
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
-    QUIET.with(|q| q.set(false));
+    QUIET.with(|q| q.set(outer));
     result.ok()
 }
 

@@ -97,8 +97,9 @@ pub struct RefineParams {
     /// Step 2 accepts a block by the learned verifier ([`Verifier`](super::Verifier)) instead
     /// of the rules on free space, points inside, flatness and the segmentation's block call.
     pub verify: bool,
-    /// Poses of the fitted type, beyond the fit's own, that each segment's fit offers;
-    /// the survey picks among them before any block is accepted
+    /// How many of the fitted type's best poses (its best vote clusters, each refined by
+    /// ICP; the first is usually the fit's own pose again) each segment's fit offers beside
+    /// its own; the survey picks among them before any block is accepted
     /// ([`choose_segment_pose`](super::choose_segment_pose)). 0: the fit's own only.
     pub segment_alternatives: usize,
 }
