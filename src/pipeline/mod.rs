@@ -493,6 +493,9 @@ pub fn detect(
     let survey = refine::Survey::new(&points, &sensor).map(|s| s.with_beams(&beams));
     let ball_alternatives = if beams.is_empty() { BALL_ALTERNATIVES } else { BALL_ALTERNATIVES_WITH_BEAMS };
     // Several runs only make sense where refinement can judge their blocks together.
+    // Where refinement looks for blocks: the network's block/ground call, else every
+    // segmented point.
+    let block_points: Vec<bool> = foreground.clone().unwrap_or_else(|| labels.iter().map(|&l| l >= 0).collect());
     let runs = if options.refine.is_some() && survey.is_some() { options.runs.max(1) } else { 1 };
     // Without the network there is no ground call to drop blocks by (region growing leaves
     // many block points unsegmented).
@@ -558,8 +561,7 @@ pub fn detect(
         {
             let t = Instant::now();
             let c = cpu_now();
-            let foreground = foreground.clone().unwrap_or_else(|| labels.iter().map(|&l| l >= 0).collect());
-            fitted = offer_segment_poses(survey, &candidates, fitted, to_fit, &settled_ids, &foreground, params, &fit_options, catalog);
+            fitted = offer_segment_poses(survey, &candidates, fitted, to_fit, &settled_ids, &block_points, params, &fit_options, catalog);
             pose_time += t.elapsed();
             cpu.pose += cpu_now() - c;
         }
@@ -596,9 +598,6 @@ pub fn detect(
                         .filter_map(|f| Some(refine::Fitted { id, model: model_index(&f)?, fit: f }))
                         .collect()
                 };
-                // Leftovers are looked for among the block points: the network's block/ground
-                // call, else every segmented point.
-                let foreground = foreground.clone().unwrap_or_else(|| labels.iter().map(|&l| l >= 0).collect());
                 // The network once more on the points the first blocks leave unexplained.
                 #[cfg(feature = "learn")]
                 let (all_points, all_normals, all_sensors) = (&points, &survey_normals, &sensor);
@@ -608,7 +607,7 @@ pub fn detect(
                 let resegment = resegment.as_ref().map(|f| f as &refine::Resegment);
                 #[cfg(not(feature = "learn"))]
                 let resegment = None;
-                let result = refine::refine_timed(survey, &candidates, fitted, &labels, &foreground, params, &refit, resegment, &settled_ids, &steps);
+                let result = refine::refine_timed(survey, &candidates, fitted, &labels, &block_points, params, &refit, resegment, &settled_ids, &steps);
                 progress(Stage::Refine, share(1.0));
                 result
             }
@@ -628,8 +627,7 @@ pub fn detect(
     let c = cpu_now();
     let (fitted, labels) = match (&refine_params, &survey) {
         (Some(params), Some(survey)) if results.len() > 1 => {
-            let foreground = foreground.clone().unwrap_or_else(|| labels.iter().map(|&l| l >= 0).collect());
-            steps.time("merge runs", || refine::merge_runs(survey, &candidates, results, &foreground, params, &refine::MergeRule::majority(runs), &settled_ids))
+            steps.time("merge runs", || refine::merge_runs(survey, &candidates, results, &block_points, params, &refine::MergeRule::majority(runs), &settled_ids))
         }
         _ => results.pop().unwrap_or_default(),
     };
